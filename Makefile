@@ -1,0 +1,46 @@
+# cdsm_ros: `make run` and `make test` each set themselves up first.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.cdsm-setup
+SETUP_INPUTS := requirements.txt setup.py setup.cfg package.xml tools/setup_venv.sh \
+	tools/install_ros_layout.py $(wildcard config/*.yaml config/*.dbc config/trials/*.yaml \
+	launch/*.py)
+# The venv holds the ROS 2 ament index (AMENT_PREFIX_PATH) and our executables.
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: setup run test lint pytest colcon-check bench clean help
+help:
+	@echo 'make run    set up, then run the suite on the simulated CAN bus (paper Table 1)'
+	@echo 'make test   set up, then run linters and the test suite'
+	@echo 'make lint | pytest | colcon-check | bench | clean'
+
+setup: $(STAMP)
+$(STAMP): $(SETUP_INPUTS)
+	VENV=$(VENV) tools/setup_venv.sh
+	@touch $@
+
+run: setup
+	$(VENV)/bin/cdsm run --params config/cdsm.yaml
+
+test: lint pytest colcon-check
+
+lint: setup
+	$(PY) -m flake8 cdsm_ros test bench tools launch setup.py
+	$(PY) -m pydocstyle cdsm_ros test bench tools launch setup.py
+	@if command -v xmllint >/dev/null; then xmllint --noout package.xml \
+		&& echo 'xmllint: package.xml well-formed'; \
+		else echo 'xmllint not installed: skipped (apt-get install libxml2-utils)'; fi
+
+pytest: setup
+	$(PY) -m pytest -q
+
+colcon-check: setup
+	$(PY) tools/colcon_check.py
+
+bench: setup
+	$(PY) -m bench
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache .hypothesis *.egg-info

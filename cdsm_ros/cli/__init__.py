@@ -1,0 +1,54 @@
+"""The ``cdsm`` command: the model, workspace and suite from a shell, JSON on stdout.
+
+Each subcommand lives in its own module with ``add_parser(subparsers)`` and ``run(args)``;
+``run`` returns the exit status. Bad input exits with status 2 and one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import List, Optional
+
+from cdsm_ros.cli import fk
+
+SUBCOMMANDS = [fk]
+
+
+class UsageError(ValueError):
+    """Bad input from the command line: reported on one line, exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``cdsm`` with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog='cdsm',
+        description='Cable-driven soft continuum manipulator tools (cdsm_ros): the PCC model '
+                    'of the paper, its workspace, and the ROS 2 suite on a simulated CAN bus.',
+        epilog='Run "cdsm COMMAND --help" for the arguments of each command.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    for module in SUBCOMMANDS:
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Entry point of ``cdsm``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except ValueError as exc:          # includes UsageError and ParamsFileError
+        print(f'cdsm {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        # The reader went away (``cdsm fk ... | head``): stop quietly, like other tools.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

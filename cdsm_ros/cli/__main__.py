@@ -1,0 +1,7 @@
+"""``python -m cdsm_ros.cli``: the same as the ``cdsm`` command."""
+
+import sys
+
+from cdsm_ros.cli import main
+
+sys.exit(main())

@@ -1,0 +1,72 @@
+"""``cdsm fk``: forward kinematics of one set of cable lengths, as JSON."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from cdsm_ros.cli.common import add_params_argument, print_json, read_params, UNITS
+from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.rotations import matrix_to_quaternion
+
+
+def add_parser(sub) -> None:
+    """Register ``fk``."""
+    p = sub.add_parser(
+        'fk', help='cable lengths -> sections, tip pose and backbone (JSON)',
+        description='Forward kinematics of the PCC model: cable lengths -> per-section arc '
+                    'length, curvature, bending-plane angle and bend angle, the tip pose and '
+                    'the sampled backbone, as one JSON object on stdout.')
+    add_params_argument(p)
+    p.add_argument('--units', choices=sorted(UNITS), default='m',
+                   help='unit of the lengths given and printed (curvature in 1/unit); '
+                        'angles are always radians (default: m)')
+    p.add_argument('lengths', nargs='+', metavar='L', type=str,
+                   help='cable lengths, section-major (L1 L2 L3 for section 1, then L4 L5 L6 '
+                        'for section 2, ...), each from the base to the cable\'s end on its '
+                        'own section')
+    p.set_defaults(run=run)
+
+
+def _parse_lengths(texts) -> np.ndarray:
+    values = []
+    for i, text in enumerate(texts):
+        try:
+            values.append(float(text))
+        except ValueError:
+            raise ValueError(f'cable length L{i + 1} = {text!r} is not a number') from None
+    return np.array(values)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the forward kinematics of the given cable lengths."""
+    model = RobotModel.from_params(read_params(args.params))
+    scale = UNITS[args.units]
+    given = _parse_lengths(args.lengths)
+    if given.size != model.geometry.n_cables:
+        raise ValueError(f'got {given.size} cable length(s), the robot has '
+                         f'{model.geometry.n_cables} ({model.geometry.n_sections} section(s) '
+                         'of 3 cables)')
+    try:
+        result = model.forward(given * scale)
+    except ValueError as exc:
+        if args.units == 'm':
+            raise
+        raise ValueError(f'{exc} (lengths given: {given.tolist()} {args.units})') from None
+    c = result.config
+    sections = [{
+        'arc_length': float(c.arc_length[k] / scale),
+        'curvature': float(c.curvature[k] * scale),
+        'bending_plane': float(c.bending_plane[k]),
+        'bend_angle': float(c.bend_angle[k]),
+    } for k in range(c.n_sections)]
+    tip = result.tip
+    print_json({
+        'units': args.units,
+        'sections': sections,
+        'tip': {'position': (tip[:3, 3] / scale).tolist(),
+                'orientation': matrix_to_quaternion(tip[:3, :3]).tolist()},
+        'backbone': (result.backbone[:, :3, 3] / scale).tolist(),
+    })
+    return 0

@@ -1,0 +1,323 @@
+"""Robot-specific mapping: cable lengths <-> PCC configuration, for 1 to N sections.
+
+Geometry
+--------
+Each section k carries three cables that end on its distal disk, at angles ``beta`` around
+the backbone (from the section's base x axis; the no-twist frame keeps these angles the
+same in every section) and at distance ``d_k`` from it. A cable keeps its radial distance
+along its whole path, so a cable of section j also runs through sections 1..j-1 at ``d_j``.
+Its length in section k is the arc of radius ``1/kappa_k - d_j cos(beta - phi_k)``:
+
+    piece = l_k (1 - kappa_k d_j cos(beta - phi_k))
+          = l_k - d_j (a_k cos(beta) + b_k sin(beta)),   a_k = theta_k cos(phi_k),
+                                                         b_k = theta_k sin(phi_k)
+
+and the measured length of a cable of section j is the sum of its pieces in sections 1..j.
+The pieces are linear in ``(l_k, a_k, b_k)``, so each section is solved exactly from its
+three cables after the pieces of those cables in the sections below are subtracted
+(decoupling, proximal to distal). For the paper's angles (90, 210, 330 deg) this is the
+paper's eqs. 4-6; ``phi`` points toward the shortest cable. At zero bend ``phi`` is
+undefined and is reported as 0 (also for bends below the rounding floor of the input,
+16 ulps of the lengths over d, about 1e-14 rad for the paper's robot). Unlike eq. 6, whose
+square root of a cancelling sum loses half the digits near equal cables (an error of about
+1e-6 1/m there), this solve is accurate to rounding through zero curvature.
+
+Cable lengths are section-major: cables 0..2 end on section 1, 3..5 on section 2, ...
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence, Tuple
+
+import numpy as np
+
+from cdsm_ros.kinematics.pcc import Configuration
+
+#: The paper's cable angles [rad]: 90, 210 and 330 degrees from the base x axis.
+PAPER_CABLE_ANGLES = (np.pi / 2, 7 * np.pi / 6, 11 * np.pi / 6)
+CABLES_PER_SECTION = 3
+#: Bends below this many ulps of the cable lengths (over d) are rounding noise.
+_NOISE_ULPS = 16
+
+
+@dataclass(frozen=True, eq=False)
+class CableGeometry:
+    """Where the cables run: offsets and angles per section.
+
+    Attributes
+    ----------
+    cable_offset : numpy.ndarray, shape (n_sections,)
+        d [m] of each section's cables, > 0.
+    cable_angles : numpy.ndarray, shape (n_sections, 3)
+        beta [rad] of each section's cables, from the base x axis.
+    """
+
+    cable_offset: np.ndarray
+    cable_angles: np.ndarray
+
+    def __post_init__(self) -> None:
+        offset = np.asarray(self.cable_offset, dtype=float).reshape(-1)
+        angles = np.asarray(self.cable_angles, dtype=float)
+        n = offset.size
+        if n < 1:
+            raise ValueError('cable_offset must have one value per section (at least one)')
+        if angles.size != CABLES_PER_SECTION * n:
+            raise ValueError(
+                f'cable_angles must have {CABLES_PER_SECTION} values per section '
+                f'({CABLES_PER_SECTION * n} for {n} section(s)), got {angles.size}')
+        angles = angles.reshape(n, CABLES_PER_SECTION)
+        for k, d in enumerate(offset):
+            if not np.isfinite(d) or d <= 0:
+                raise ValueError(
+                    f'cable_offset[{k}] = {float(d)!r} m is not allowed: it must be finite and > 0')
+        if not np.all(np.isfinite(angles)):
+            raise ValueError(f'cable_angles must be finite, got {angles.tolist()} rad')
+        for k in range(n):
+            # The three cables must not be at the same place: any two angles must differ
+            # (mod 2 pi), otherwise the section's three lengths are not independent.
+            a = np.mod(angles[k], 2 * np.pi)
+            gaps = np.abs(np.angle(np.exp(1j * (a[:, None] - a[None, :]))))
+            if np.min(gaps[~np.eye(CABLES_PER_SECTION, dtype=bool)]) < 1e-3:
+                raise ValueError(
+                    f'cable_angles of section {k + 1} = {angles[k].tolist()} rad: the three '
+                    'cables must be at distinct angles (at least 1e-3 rad apart)')
+        object.__setattr__(self, 'cable_offset', offset)
+        object.__setattr__(self, 'cable_angles', angles)
+        # Per section: pieces p = M @ (l, a, b), M rows (1, -d cos(beta), -d sin(beta)).
+        cos_b, sin_b = np.cos(angles), np.sin(angles)
+        solve = np.empty((n, 3, 3))
+        for k in range(n):
+            m = np.stack([np.ones(3), -offset[k] * cos_b[k], -offset[k] * sin_b[k]], axis=1)
+            solve[k] = np.linalg.inv(m)
+        object.__setattr__(self, '_solve', solve)
+
+    @classmethod
+    def paper(cls, cable_offset: float = 0.020) -> 'CableGeometry':
+        """The paper's robot: one section, cables at 90/210/330 deg, d = 20 mm by default."""
+        return cls(np.array([cable_offset]), np.array([PAPER_CABLE_ANGLES]))
+
+    @classmethod
+    def uniform(cls, section_count: int, cable_offset: float = 0.020,
+                twist_per_section: float = np.pi / 3) -> 'CableGeometry':
+        """N sections, each with the paper's pattern turned by ``twist_per_section`` [rad]."""
+        angles = [np.add(PAPER_CABLE_ANGLES, k * twist_per_section) for k in range(section_count)]
+        return cls(np.full(section_count, cable_offset), np.array(angles))
+
+    @property
+    def n_sections(self) -> int:
+        """Number of sections."""
+        return int(self.cable_offset.size)
+
+    @property
+    def n_cables(self) -> int:
+        """Number of cables (three per section)."""
+        return CABLES_PER_SECTION * self.n_sections
+
+    @property
+    def cable_section(self) -> np.ndarray:
+        """Index of the section each cable ends on, shape (n_cables,)."""
+        return np.repeat(np.arange(self.n_sections), CABLES_PER_SECTION)
+
+
+def _check_lengths(lengths, geometry: CableGeometry) -> np.ndarray:
+    q = np.asarray(lengths, dtype=float)
+    if q.ndim == 0 or q.shape[-1] != geometry.n_cables:
+        raise ValueError(
+            f'expected {geometry.n_cables} cable lengths ({CABLES_PER_SECTION} per section for '
+            f'{geometry.n_sections} section(s)) in the last axis, got shape {q.shape}')
+    bad = ~np.isfinite(q) | (q <= 0)
+    if np.any(bad):
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        sample = f' (sample {index[:-1]})' if q.ndim > 1 else ''
+        raise ValueError(
+            f'cable length L{index[-1] + 1} = {float(q[index])!r} m{sample} is not allowed: '
+            'cable lengths must be finite and > 0')
+    return q
+
+
+def solve_lengths(lengths, geometry: CableGeometry) -> Tuple[Configuration, np.ndarray]:
+    """Cable lengths -> configuration, without raising for impossible geometry.
+
+    Parameters
+    ----------
+    lengths : array-like, shape (..., n_cables)
+        Cable lengths [m], section-major, each from the base to its end on its own section.
+    geometry : CableGeometry
+        Offsets and angles of the cables.
+
+    Returns
+    -------
+    config : Configuration
+        Arc parameters, each of shape (..., n_sections). Where a sample is impossible the
+        values are whatever the algebra gives (not NaN-guarded): use ``valid``.
+    valid : numpy.ndarray of bool, shape (...)
+        True where every section has ``l > 0`` and every cable through it stays on its side
+        of the backbone (``kappa * d < 1``), i.e. where the lengths describe a real robot.
+
+    Raises
+    ------
+    ValueError
+        For the wrong number of lengths, or lengths that are non-finite or <= 0.
+    """
+    q = _check_lengths(lengths, geometry)
+    n = geometry.n_sections
+    batch = q.shape[:-1]
+    kappa = np.empty(batch + (n,))
+    phi = np.empty(batch + (n,))
+    arc = np.empty(batch + (n,))
+    valid = np.ones(batch, dtype=bool)
+    remaining = q.copy()          # lengths not yet explained by the sections below
+    cos_b = np.cos(geometry.cable_angles).reshape(-1)
+    sin_b = np.sin(geometry.cable_angles).reshape(-1)
+    d_cable = geometry.cable_offset[geometry.cable_section]
+    for k in range(n):
+        own = slice(CABLES_PER_SECTION * k, CABLES_PER_SECTION * (k + 1))
+        l_ab = remaining[..., own] @ geometry._solve[k].T          # (..., 3): l, a, b
+        length, a, b = l_ab[..., 0], l_ab[..., 1], l_ab[..., 2]
+        theta = np.hypot(a, b)
+        # Equal cables leave a bend of rounding noise (~eps * L / d) with a random phi: below
+        # that floor the section is straight (kappa = 0, phi = 0 by convention).
+        floor = _NOISE_ULPS * np.finfo(float).eps * np.max(
+            np.abs(remaining[..., own]), axis=-1) / geometry.cable_offset[k]
+        straight = theta <= floor
+        theta = np.where(straight, 0.0, theta)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            kappa[..., k] = np.where(length > 0, theta / np.where(length > 0, length, 1.0),
+                                     np.inf)
+        phi[..., k] = np.where(straight, 0.0, np.arctan2(b, a))
+        arc[..., k] = length
+        d_max = np.max(geometry.cable_offset[k:])
+        valid &= (length > 0) & (kappa[..., k] * d_max < 1.0)
+        distal = slice(CABLES_PER_SECTION * (k + 1), None)
+        remaining[..., distal] -= (length[..., None]
+                                   - d_cable[distal] * (a[..., None] * cos_b[distal]
+                                                        + b[..., None] * sin_b[distal]))
+    return Configuration(kappa, phi, arc), valid
+
+
+def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuration:
+    """Cable lengths -> configuration (forward actuator mapping), strict.
+
+    Parameters
+    ----------
+    lengths : array-like, shape (..., n_cables)
+        Cable lengths [m], section-major.
+    geometry : CableGeometry
+        Offsets and angles of the cables.
+
+    Returns
+    -------
+    Configuration
+        Arc parameters, each of shape (..., n_sections).
+
+    Raises
+    ------
+    ValueError
+        Wrong count, non-finite or non-positive lengths, or lengths no robot of this
+        geometry can have (a section of non-positive length, or ``kappa * d >= 1``); the
+        message names the offending lengths.
+    """
+    config, valid = solve_lengths(lengths, geometry)
+    if not np.all(valid):
+        q = np.asarray(lengths, dtype=float)
+        index = tuple(int(i) for i in np.argwhere(~valid)[0]) if q.ndim > 1 else ()
+        values = [float(v) for v in q[index]]
+        where = f' (sample {index}, {int(np.sum(~valid))} of {valid.size} impossible)' \
+            if q.ndim > 1 else ''
+        kappa = config.curvature[index]
+        arc = config.arc_length[index]
+        for k in range(geometry.n_sections):
+            d_max = float(np.max(geometry.cable_offset[k:]))
+            if not arc[k] > 0:
+                reason = f'section {k + 1} would have arc length {arc[k]:.6g} m (must be > 0)'
+                break
+            if not kappa[k] * d_max < 1:
+                reason = (f'section {k + 1} would have curvature {kappa[k]:.6g} 1/m: curvature '
+                          f'* cable offset = {kappa[k] * d_max:.4g}, must be < 1 (a cable '
+                          'would cross the backbone)')
+                break
+        raise ValueError(f'cable lengths {values} m{where} are geometrically impossible: '
+                         f'{reason}')
+    return config
+
+
+def lengths_from_configuration(config: Configuration, geometry: CableGeometry) -> np.ndarray:
+    """Configuration -> cable lengths (inverse actuator mapping).
+
+    Parameters
+    ----------
+    config : Configuration
+        Arc parameters, each of shape (..., n_sections); ``kappa >= 0``, ``l > 0``,
+        ``kappa * d < 1``.
+    geometry : CableGeometry
+        Offsets and angles of the cables.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., n_cables)
+        Cable lengths [m], section-major.
+
+    Raises
+    ------
+    ValueError
+        For a configuration of the wrong size, non-finite, or physically impossible.
+    """
+    kappa = np.asarray(config.curvature, float)
+    phi = np.asarray(config.bending_plane, float)
+    arc = np.asarray(config.arc_length, float)
+    n = geometry.n_sections
+    if not (kappa.shape[-1:] == phi.shape[-1:] == arc.shape[-1:] == (n,)):
+        raise ValueError(f'expected {n} section(s) in the last axis of the configuration, '
+                         f'got shapes {kappa.shape}, {phi.shape}, {arc.shape}')
+    for name, value in (('curvature', kappa), ('bending_plane', phi), ('arc_length', arc)):
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f'{name} must be finite, got {float(value[~np.isfinite(value)][0])!r}')
+    checks = (
+        (kappa < 0, 'curvature', '1/m', 'must be >= 0'),
+        (arc <= 0, 'arc_length', 'm', 'must be > 0'),
+        (kappa * np.maximum.accumulate(geometry.cable_offset[::-1])[::-1] >= 1, 'curvature',
+         '1/m', 'curvature * cable offset must be < 1'),
+    )
+    for bad, name, unit, rule in checks:
+        if np.any(bad):
+            index = tuple(int(i) for i in np.argwhere(bad)[0])
+            value = (kappa if name == 'curvature' else arc)[index]
+            raise ValueError(f'{name} of section {index[-1] + 1} = {float(value)!r} {unit} is not '
+                             f'allowed: {rule}')
+    a = kappa * arc * np.cos(phi)           # (..., N)
+    b = kappa * arc * np.sin(phi)
+    cos_b = np.cos(geometry.cable_angles).reshape(-1)      # (C,)
+    sin_b = np.sin(geometry.cable_angles).reshape(-1)
+    d_cable = geometry.cable_offset[geometry.cable_section]
+    # pieces[..., k, c]: length of cable c inside section k; a cable counts sections <= its own.
+    pieces = arc[..., :, None] - d_cable * (a[..., :, None] * cos_b + b[..., :, None] * sin_b)
+    through = np.arange(n)[:, None] <= geometry.cable_section[None, :]      # (N, C)
+    return np.sum(np.where(through, pieces, 0.0), axis=-2)
+
+
+def geometry_from_params(section_count: int, cable_offset: Sequence[float],
+                         cable_angles: Sequence[float]) -> CableGeometry:
+    """Build the geometry from the ``robot.*`` parameters, checking the counts agree.
+
+    Parameters
+    ----------
+    section_count : int
+        ``robot.section_count``, >= 1.
+    cable_offset : sequence of float, length section_count
+        ``robot.cable_offset`` [m].
+    cable_angles : sequence of float, length 3 * section_count
+        ``robot.cable_angles`` [rad], section-major.
+    """
+    if int(section_count) != section_count or section_count < 1:
+        raise ValueError(f'robot.section_count = {section_count!r} is not allowed: it must be '
+                         'an integer >= 1')
+    if len(cable_offset) != section_count:
+        raise ValueError(f'robot.cable_offset has {len(cable_offset)} value(s) '
+                         f'{list(cable_offset)}; robot.section_count = {section_count} needs '
+                         f'one per section')
+    if len(cable_angles) != CABLES_PER_SECTION * section_count:
+        raise ValueError(f'robot.cable_angles has {len(cable_angles)} value(s); '
+                         f'robot.section_count = {section_count} needs '
+                         f'{CABLES_PER_SECTION * section_count} (three per section)')
+    return CableGeometry(np.asarray(cable_offset, float), np.asarray(cable_angles, float))

@@ -1,0 +1,126 @@
+"""Shared pieces of the cdsm_ros nodes: parameter descriptors and the Jazzy ``main`` pattern.
+
+Every node declares its parameters through :func:`declare`, so each one carries a description
+with its unit and, for numbers, a range that ``ros2 param describe`` shows and rcl enforces.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional, Sequence, TypeVar
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterType
+from rclpy.executors import ExternalShutdownException, Executor, SingleThreadedExecutor
+from rclpy.node import Node
+
+_TYPES = {
+    bool: ParameterType.PARAMETER_BOOL,
+    int: ParameterType.PARAMETER_INTEGER,
+    float: ParameterType.PARAMETER_DOUBLE,
+    str: ParameterType.PARAMETER_STRING,
+}
+_ARRAY_TYPES = {
+    bool: ParameterType.PARAMETER_BOOL_ARRAY,
+    int: ParameterType.PARAMETER_INTEGER_ARRAY,
+    float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+    str: ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+N = TypeVar('N', bound=Node)
+
+
+def declare(node: Node, name: str, default, description: str, *,
+            minimum: Optional[float] = None, maximum: Optional[float] = None,
+            read_only: bool = False, dynamic_typing: bool = False):
+    """Declare one parameter with a descriptor and return its value.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node that owns the parameter.
+    name : str
+        Parameter name (dotted, e.g. ``'robot.cable_offset'``).
+    default : bool, int, float, str or list of one of them
+        Default value; its Python type fixes the parameter type. A list default must not be
+        empty (ROS cannot infer the element type of ``[]``).
+    description : str
+        What it is, **with its unit** (e.g. ``'spool radius per motor [m]'``).
+    minimum, maximum : float, optional
+        Inclusive range for a scalar int or float parameter (enforced by rcl). For arrays the
+        range goes into the description and the node validates the elements itself.
+    read_only : bool
+        True where a change needs a restart (CAN interface, node ids, ...).
+    dynamic_typing : bool
+        Allow the type to change (rarely wanted).
+
+    Returns
+    -------
+    The parameter's value after overrides (params file, command line).
+    """
+    is_array = isinstance(default, (list, tuple))
+    if is_array:
+        if not default:
+            raise ValueError(f'parameter {name!r}: a list default must not be empty')
+        elem = type(default[0])
+        elem = float if any(isinstance(v, float) for v in default) else elem
+        ptype = _ARRAY_TYPES[elem]
+        default = [elem(v) for v in default]
+    else:
+        ptype = _TYPES[type(default)]
+    descriptor = ParameterDescriptor(
+        name=name, type=ptype, description=description, read_only=read_only,
+        dynamic_typing=dynamic_typing)
+    if minimum is not None or maximum is not None:
+        lo = -float('inf') if minimum is None else minimum
+        hi = float('inf') if maximum is None else maximum
+        if ptype == ParameterType.PARAMETER_INTEGER:
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(max(lo, -2 ** 63)), to_value=int(min(hi, 2 ** 63 - 1)), step=1)]
+        elif ptype == ParameterType.PARAMETER_DOUBLE:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(max(lo, -1.7e308)), to_value=float(min(hi, 1.7e308)),
+                step=0.0)]
+        else:
+            descriptor.additional_constraints = f'each element in [{lo}, {hi}]'
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def spin_node(node_factory: Callable[[], N], args: Optional[Sequence[str]] = None,
+              executor_factory: Callable[[], Executor] = SingleThreadedExecutor) -> int:
+    """Run one node the Jazzy way: init, spin, and always destroy the node and shut down.
+
+    Parameters
+    ----------
+    node_factory : callable
+        Builds the node (called after ``rclpy.init``).
+    args : sequence of str, optional
+        Command-line arguments (``--ros-args ...``); ``None`` means ``sys.argv``.
+    executor_factory : callable
+        Executor to spin with.
+
+    Returns
+    -------
+    int
+        Process exit status: 0 on Ctrl-C or external shutdown, 1 if the node could not start.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        executor = executor_factory()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, RuntimeError, OSError) as exc:
+        # Configuration errors (bad parameters, CAN interface missing) end the process with a
+        # one-line reason instead of a traceback.
+        logger = node.get_logger() if node is not None else rclpy.logging.get_logger('cdsm')
+        logger.fatal(f'{exc}')
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,42 @@
+# cdsm_ros parameters (ROS 2 params-file format): one file for every node of the suite and for
+# the `cdsm` command. SI units throughout: metres, radians, seconds, hertz.
+# The default is the paper's robot: one section, three cables at d = 20 mm, on the simulated
+# CAN bus (python-can `virtual` interface with the motor simulator in the same process).
+/**:
+  ros__parameters:
+    # --- robot geometry (kinematics) ---------------------------------------------------------
+    robot:
+      section_count: 1                 # number of constant-curvature sections, >= 1
+      cable_offset: [0.020]            # m, distance d of the cables from the backbone, per section
+      # rad, angle of each cable around the backbone from the base x axis, three per section,
+      # section-major (pi/2, 7pi/6, 11pi/6: the paper's eqs. 4-6)
+      cable_angles: [1.5707963267948966, 3.6651914291880923, 5.759586531581287]
+      # names of the cables in sensor_msgs/JointState, section-major, 3 per section
+      cable_names: [cable_1, cable_2, cable_3]
+      backbone_samples: 20             # poses per section in the backbone path, >= 1
+    base_frame: cdsm_base              # frame of the manipulator base (REP 103: z along the
+    tip_frame: cdsm_tip                #   straight backbone), and of the tip
+    # --- actuation: motors on CAN, one motor per cable, same order as robot.cable_names ------
+    actuation:
+      interface: virtual               # python-can interface: virtual | socketcan | ...
+      channel: cdsm_sim                # CAN channel (virtual channel name, or can0/vcan0)
+      bitrate: 1000000                 # bit/s (for the bus-load budget; socketcan sets its own)
+      protocol: odrive_cansimple       # motor protocol module
+      node_ids: [1, 2, 3]              # CAN node id of each motor
+      motor_names: [motor_1, motor_2, motor_3]
+      simulate: true                   # run the motor simulator in this process (virtual bus)
+      enable_on_start: true            # closed loop at start (false: wait for ~/enable)
+      control_rate: 100.0              # Hz, setpoint send rate
+      feedback_timeout: 0.5            # s, a motor silent for longer is stale
+      # spool mapping: L = rest_length - winding_sign * spool_radius * (angle - zero_angle)
+      spool_radius: [0.010, 0.010, 0.010]  # m
+      winding_sign: [1, 1, 1]          # +1: a positive angle winds the cable (shortens it)
+      rest_length: [0.085, 0.085, 0.085]   # m, cable length at the zero angle
+      zero_angle: [0.0, 0.0, 0.0]      # rad
+      angle_min: [-2.0, -2.0, -2.0]    # rad, allowed motor angles
+      angle_max: [2.0, 2.0, 2.0]       # rad
+    # --- workspace ---------------------------------------------------------------------------
+    workspace:
+      samples: 200000                  # actuator-space samples
+      seed: 0                          # RNG seed (reproducible statistics)
+      voxel_size: 0.002                # m, edge of the occupancy voxels

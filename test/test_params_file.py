@@ -1,0 +1,46 @@
+"""Params files: the ROS 2 layout read without ROS, defaults in code equal config/cdsm.yaml."""
+
+import pytest
+
+from cdsm_ros.kinematics.model import ROBOT_DEFAULTS, RobotModel
+from cdsm_ros.params_file import load_params, ParamsFileError
+
+from conftest import DEFAULT_PARAMS
+
+
+def test_default_yaml_equals_code_defaults():
+    params = load_params(DEFAULT_PARAMS, 'kinematics_node')
+    for name, value in ROBOT_DEFAULTS.items():
+        assert params[name] == pytest.approx(value), name
+    model = RobotModel.from_params(params)
+    assert model.geometry.n_sections == 1
+    assert model.cable_names == ['cable_1', 'cable_2', 'cable_3']
+
+
+def test_node_specific_entries_override_wildcard(tmp_path):
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    a: 1\n    b: {c: 2}\n'
+                 'kinematics_node:\n  ros__parameters:\n    a: 5\n'
+                 '/ns/other:\n  ros__parameters:\n    a: 7\n')
+    assert load_params(f, 'kinematics_node') == {'a': 5, 'b.c': 2}
+    assert load_params(f, '/ns/other') == {'a': 7, 'b.c': 2}
+    assert load_params(f, 'workspace_node') == {'a': 1, 'b.c': 2}
+
+
+@pytest.mark.parametrize('text, match', [
+    ('- 1\n- 2\n', 'must map node names'),
+    ('/**:\n  params: {}\n', "entry '/\\*\\*' has no ros__parameters"),
+    ('/**:\n  ros__parameters: [1]\n', 'must be a mapping'),
+    ('only_this:\n  ros__parameters: {a: 1}\n', "no entry for node 'cdsm'"),
+    ('/**: {ros__parameters: {a: [1, 2}\n', r'line \d+ is not valid YAML'),
+])
+def test_bad_files_are_named(tmp_path, text, match):
+    f = tmp_path / 'bad.yaml'
+    f.write_text(text)
+    with pytest.raises(ParamsFileError, match=match):
+        load_params(f, 'cdsm')
+
+
+def test_missing_file():
+    with pytest.raises(ParamsFileError, match='cannot read params file /no/such.yaml'):
+        load_params('/no/such.yaml')

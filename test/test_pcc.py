@@ -1,0 +1,168 @@
+"""Robot-independent mapping: SE(3) validity, smoothness at zero curvature, integration."""
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+from cdsm_ros.kinematics.pcc import arc_transform, backbone_transforms, Configuration
+from cdsm_ros.kinematics.pcc import section_transforms, tip_transform
+from cdsm_ros.kinematics.rotations import matrix_to_quaternion, quaternion_to_matrix
+
+kappas = st.floats(0.0, 40.0)                    # 1/m, up to a 25 mm bend radius
+phis = st.floats(-np.pi, np.pi)
+lengths = st.floats(0.01, 0.2)                   # m
+
+
+def configs(max_sections=4):
+    """Multi-section configurations as (kappa, phi, l) arrays of one sample."""
+    return st.integers(1, max_sections).flatmap(lambda n: st.tuples(
+        st.lists(kappas, min_size=n, max_size=n), st.lists(phis, min_size=n, max_size=n),
+        st.lists(lengths, min_size=n, max_size=n)).map(
+            lambda t: Configuration(*(np.array(v) for v in t))))
+
+
+def assert_se3(t):
+    r = t[..., :3, :3]
+    eye = np.broadcast_to(np.eye(3), r.shape)
+    assert_allclose(np.swapaxes(r, -1, -2) @ r, eye, atol=1e-12)
+    assert_allclose(np.linalg.det(r), 1.0, atol=1e-12)
+    assert_allclose(t[..., 3, :], np.broadcast_to([0, 0, 0, 1.0], t.shape[:-2] + (4,)))
+
+
+@given(configs())
+def test_transforms_are_se3(config):
+    assert_se3(section_transforms(config))
+    assert_se3(backbone_transforms(config, 7))
+
+
+def test_closed_form_position_matches_paper_equations():
+    kappa, phi, length = 12.5, 0.7, 0.08
+    t = arc_transform(kappa, phi, length)
+    assert_allclose(t[:3, 3], [np.cos(phi) * (1 - np.cos(kappa * length)) / kappa,
+                               np.sin(phi) * (1 - np.cos(kappa * length)) / kappa,
+                               np.sin(kappa * length) / kappa], rtol=1e-14)
+
+
+def test_no_twist_frame_is_rz_ry_rz():
+    kappa, phi, length = 9.0, -2.1, 0.1
+
+    def rz(a):
+        return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+    def ry(a):
+        return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    assert_allclose(arc_transform(kappa, phi, length)[:3, :3],
+                    rz(phi) @ ry(kappa * length) @ rz(-phi), atol=1e-15)
+
+
+@pytest.mark.parametrize('kappa', [0.0, 1e-300, 1e-12, -1e-12, 1e-8])
+def test_exact_and_finite_at_zero_curvature(kappa):
+    t = arc_transform(kappa, 1.3, 0.09)
+    assert np.all(np.isfinite(t))
+    straight = np.eye(4)
+    straight[2, 3] = 0.09
+    # Rotation entries deviate by sin(kappa l) ~ kappa l, the position by kappa l^2 / 2.
+    assert np.max(np.abs(t[:3, :3] - np.eye(3))) <= abs(kappa) * 0.09 + 1e-17
+    assert np.max(np.abs(t[:3, 3] - straight[:3, 3])) <= abs(kappa) * 0.09 ** 2 + 1e-17
+
+
+@given(phis, lengths, st.floats(1e-12, 1e-3))
+def test_continuous_through_zero_curvature(phi, length, eps):
+    below, at, above = (arc_transform(k, phi, length) for k in (-eps, 0.0, eps))
+    assert np.max(np.abs(above - at)) <= 2 * eps * length + 1e-15
+    assert np.max(np.abs(below - at)) <= 2 * eps * length + 1e-15
+
+
+def integrate_backbone(config, steps_per_section=4000):
+    """Independent check: integrate dp/ds = R e_z, dR/ds = R [w]x with RK4 per section.
+
+    In the no-twist frame the body angular rate is constant in a section:
+    w = kappa (-sin phi, cos phi, 0).
+    """
+    def hat(w):
+        return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    p, r = np.zeros(3), np.eye(3)
+    for kappa, phi, length in zip(*config):
+        w = hat(kappa * np.array([-np.sin(phi), np.cos(phi), 0.0]))
+        h = length / steps_per_section
+
+        def f(state):
+            rr = state[3:].reshape(3, 3)
+            return np.concatenate([rr[:, 2], (rr @ w).ravel()])
+        y = np.concatenate([p, r.ravel()])
+        for _ in range(steps_per_section):
+            k1 = f(y)
+            k2 = f(y + h / 2 * k1)
+            k3 = f(y + h / 2 * k2)
+            k4 = f(y + h * k3)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        p, r = y[:3], y[3:].reshape(3, 3)
+    return p, r
+
+
+@settings(max_examples=15, deadline=None)
+@given(configs(max_sections=3))
+def test_agrees_with_numerical_integration(config):
+    p, r = integrate_backbone(config)
+    tip = tip_transform(config)
+    assert_allclose(tip[:3, 3], p, atol=1e-9)
+    assert_allclose(tip[:3, :3], r, atol=1e-9)
+
+
+@given(configs())
+def test_backbone_ends_at_section_ends_and_is_tangent(config):
+    n = 5
+    path = backbone_transforms(config, n)
+    assert path.shape == (1 + n * config.n_sections, 4, 4)
+    assert_allclose(path[0], np.eye(4))
+    ends = section_transforms(config)
+    assert_allclose(path[n::n], ends, atol=1e-12)
+    # The z axis of each pose points along the backbone: the chord between close samples.
+    fine = backbone_transforms(config, 400)
+    chords = np.diff(fine[:, :3, 3], axis=0)
+    seg = np.linalg.norm(chords, axis=1, keepdims=True)
+    tangents = (fine[1:, :3, 2] + fine[:-1, :3, 2]) / 2
+    cosines = np.sum(chords / seg * tangents, axis=1) / np.linalg.norm(tangents, axis=1)
+    assert np.min(cosines) > 1 - 1e-6
+
+
+def test_batches_broadcast_without_loops():
+    rng = np.random.default_rng(1)
+    shape = (50, 40)
+    config = Configuration(rng.uniform(0, 30, shape + (2,)), rng.uniform(-3, 3, shape + (2,)),
+                           rng.uniform(0.05, 0.1, shape + (2,)))
+    ends = section_transforms(config)
+    assert ends.shape == shape + (2, 4, 4)
+    one = Configuration(*(a[7, 3] for a in config))
+    assert_allclose(ends[7, 3], section_transforms(one))
+
+
+def test_backbone_samples_must_be_positive_integers():
+    config = Configuration(np.array([1.0]), np.array([0.0]), np.array([0.1]))
+    for bad in (0, -3, 2.5):
+        with pytest.raises(ValueError, match='samples_per_section must be an integer >= 1'):
+            backbone_transforms(config, bad)
+
+
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(
+    lambda v: np.linalg.norm(v) > 1e-3))
+def test_quaternion_round_trip(q):
+    q = np.array(q) / np.linalg.norm(q)
+    q = q if q[3] >= 0 else -q
+    r = quaternion_to_matrix(q)
+    assert_se3(np.block([[r, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]))
+    back = matrix_to_quaternion(r)
+    # q and -q are the same rotation; at w = 0 either sign is valid.
+    assert min(np.abs(back - q).max(), np.abs(back + q).max()) < 1e-9
+
+
+def test_quaternion_order_is_xyzw():
+    half = np.pi / 4       # 90 deg about z
+    r = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    assert_allclose(matrix_to_quaternion(r), [0, 0, np.sin(half), np.cos(half)], atol=1e-15)
+    with pytest.raises(ValueError, match=r'shape \(\.\.\., 3, 3\)'):
+        matrix_to_quaternion(np.eye(4))
+    with pytest.raises(ValueError, match=r'shape \(\.\.\., 4\)'):
+        quaternion_to_matrix([0, 0, 1])
