@@ -30,13 +30,29 @@
       feedback_timeout: 0.5            # s, a motor silent for longer is stale
       # spool mapping: L = rest_length - winding_sign * spool_radius * (angle - zero_angle)
       spool_radius: [0.010, 0.010, 0.010]  # m
-      winding_sign: [1, 1, 1]          # +1: a positive angle winds the cable (shortens it)
+      winding_sign: [1.0, 1.0, 1.0]    # +1: a positive angle winds the cable (shortens it)
       rest_length: [0.085, 0.085, 0.085]   # m, cable length at the zero angle
       zero_angle: [0.0, 0.0, 0.0]      # rad
       angle_min: [-2.0, -2.0, -2.0]    # rad, allowed motor angles
       angle_max: [2.0, 2.0, 2.0]       # rad
+      # cyclic feedback the drives send (ODrive: <axis>.config.can.encoder_msg_rate_ms and
+      # heartbeat_msg_rate_ms); used for the bus-load budget and by the simulator
+      encoder_rate: 100.0              # Hz, Get_Encoder_Estimates per motor
+      heartbeat_rate: 10.0             # Hz, Heartbeat per motor
+      max_bus_load: 0.5                # refuse a worst-case bus load above this fraction
+      velocity_limit: 20.0             # rad/s, sent with Set_Limits on enable (0: keep drive's)
+      current_limit: 10.0              # A, sent with velocity_limit
+      accel_limit: 200.0               # rad/s^2, simulated drives only
+      send_timeout: 0.01               # s, timeout of each CAN send
+      diagnostics_period: 1.0          # s, period of /diagnostics
     # --- workspace ---------------------------------------------------------------------------
     workspace:
       samples: 200000                  # actuator-space samples
       seed: 0                          # RNG seed (reproducible statistics)
       voxel_size: 0.002                # m, edge of the occupancy voxels
+      boundary_grid: 9                 # grid points per edge on each face of the actuator box
+      length_source: motor_limits      # motor_limits (spool mapping) | cable_ranges
+      cable_length_min: [0.065, 0.065, 0.065]   # m, for cable_ranges
+      cable_length_max: [0.105, 0.105, 0.105]   # m, for cable_ranges
+      cloud_max_points: 50000          # tip points published on workspace/points
+      compute_on_start: true           # compute once at start-up

@@ -21,7 +21,7 @@ import pytest  # noqa: E402  (after the environment above is set)
 
 @pytest.fixture
 def ros():
-    """A fresh rclpy context with an executor, torn down after the test."""
+    """Give the test a fresh rclpy context with an executor; tear it down after."""
     from ros_harness import RosHarness
     harness = RosHarness()
     try:

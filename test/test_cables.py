@@ -15,7 +15,7 @@ D = 0.020
 
 
 def paper_equations(l1, l2, l3, d):
-    """The paper's eqs. 4-6 as printed (atan2 for eq. 5).
+    """Evaluate the paper's eqs. 4-6 as printed (atan2 for eq. 5).
 
     Eq. 6's radicand cancels for near-equal cables and rounding can make it negative: it is
     clamped at 0 here, otherwise the paper's form gives NaN.

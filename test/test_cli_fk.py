@@ -4,13 +4,12 @@ import json
 import subprocess
 import sys
 
+from conftest import DEFAULT_PARAMS
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
 from cdsm_ros.cli import main
-
-from conftest import DEFAULT_PARAMS
 
 
 def run(capsys, *argv):

@@ -1,11 +1,10 @@
 """Params files: the ROS 2 layout read without ROS, defaults in code equal config/cdsm.yaml."""
 
+from conftest import DEFAULT_PARAMS
 import pytest
 
 from cdsm_ros.kinematics.model import ROBOT_DEFAULTS, RobotModel
 from cdsm_ros.params_file import load_params, ParamsFileError
-
-from conftest import DEFAULT_PARAMS
 
 
 def test_default_yaml_equals_code_defaults():

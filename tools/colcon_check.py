@@ -22,7 +22,7 @@ SKIP = {'.venv', '.git', 'build', 'install', 'log', '__pycache__', '.pytest_cach
 
 
 def console_scripts() -> list:
-    """Executable names declared in setup.py (read without running it)."""
+    """Return the executable names declared in setup.py (read without running it)."""
     tree = ast.parse((SOURCE / 'setup.py').read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.Dict):

@@ -18,8 +18,8 @@ def add_params_argument(parser: argparse.ArgumentParser) -> None:
     """Add ``--params FILE`` (a ROS 2 params file; default: the built-in paper robot)."""
     parser.add_argument(
         '--params', metavar='FILE',
-        help='ROS 2 params file (the nodes\' YAML, e.g. config/cdsm.yaml); its "/**" '
-             'entries are read. Default: the built-in defaults, the paper\'s robot '
+        help='ROS 2 params file (the YAML of the nodes, e.g. config/cdsm.yaml); its "/**" '
+             "entries are read. Default: the built-in defaults, the paper's robot "
              '(one section, d = 20 mm).')
 
 

@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
                         'angles are always radians (default: m)')
     p.add_argument('lengths', nargs='+', metavar='L', type=str,
                    help='cable lengths, section-major (L1 L2 L3 for section 1, then L4 L5 L6 '
-                        'for section 2, ...), each from the base to the cable\'s end on its '
+                        "for section 2, ...), each from the base to the cable's end on its "
                         'own section')
     p.set_defaults(run=run)
 

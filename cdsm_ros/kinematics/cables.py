@@ -70,7 +70,8 @@ class CableGeometry:
         for k, d in enumerate(offset):
             if not np.isfinite(d) or d <= 0:
                 raise ValueError(
-                    f'cable_offset[{k}] = {float(d)!r} m is not allowed: it must be finite and > 0')
+                    f'cable_offset[{k}] = {float(d)!r} m is not allowed: it must be finite '
+                    'and > 0')
         if not np.all(np.isfinite(angles)):
             raise ValueError(f'cable_angles must be finite, got {angles.tolist()} rad')
         for k in range(n):
@@ -94,7 +95,7 @@ class CableGeometry:
 
     @classmethod
     def paper(cls, cable_offset: float = 0.020) -> 'CableGeometry':
-        """The paper's robot: one section, cables at 90/210/330 deg, d = 20 mm by default."""
+        """Build the paper's robot: one section, cables at 90/210/330 deg, d = 20 mm."""
         return cls(np.array([cable_offset]), np.array([PAPER_CABLE_ANGLES]))
 
     @classmethod
@@ -137,7 +138,7 @@ def _check_lengths(lengths, geometry: CableGeometry) -> np.ndarray:
 
 
 def solve_lengths(lengths, geometry: CableGeometry) -> Tuple[Configuration, np.ndarray]:
-    """Cable lengths -> configuration, without raising for impossible geometry.
+    """Map cable lengths to the configuration, flagging impossible geometry instead of raising.
 
     Parameters
     ----------
@@ -197,7 +198,7 @@ def solve_lengths(lengths, geometry: CableGeometry) -> Tuple[Configuration, np.n
 
 
 def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuration:
-    """Cable lengths -> configuration (forward actuator mapping), strict.
+    """Map cable lengths to the configuration (forward actuator mapping), strictly.
 
     Parameters
     ----------
@@ -243,7 +244,7 @@ def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuratio
 
 
 def lengths_from_configuration(config: Configuration, geometry: CableGeometry) -> np.ndarray:
-    """Configuration -> cable lengths (inverse actuator mapping).
+    """Map a configuration to cable lengths (inverse actuator mapping).
 
     Parameters
     ----------
@@ -272,7 +273,8 @@ def lengths_from_configuration(config: Configuration, geometry: CableGeometry) -
                          f'got shapes {kappa.shape}, {phi.shape}, {arc.shape}')
     for name, value in (('curvature', kappa), ('bending_plane', phi), ('arc_length', arc)):
         if not np.all(np.isfinite(value)):
-            raise ValueError(f'{name} must be finite, got {float(value[~np.isfinite(value)][0])!r}')
+            first = float(value[~np.isfinite(value)][0])
+            raise ValueError(f'{name} must be finite, got {first!r}')
     checks = (
         (kappa < 0, 'curvature', '1/m', 'must be >= 0'),
         (arc <= 0, 'arc_length', 'm', 'must be > 0'),

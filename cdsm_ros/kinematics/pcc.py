@@ -43,7 +43,7 @@ class Configuration(NamedTuple):
 
     @property
     def bend_angle(self) -> np.ndarray:
-        """theta = kappa * l [rad], shape (..., n_sections)."""
+        """Bend angle theta = kappa * l [rad], shape (..., n_sections)."""
         return self.curvature * self.arc_length
 
     @property
@@ -58,7 +58,7 @@ def _sinc(x: np.ndarray) -> np.ndarray:
 
 
 def arc_transform(curvature, bending_plane, arc_length) -> np.ndarray:
-    """Homogeneous transform of the end of one constant-curvature arc, relative to its base.
+    """Compute the transform of the end of a constant-curvature arc, relative to its base.
 
     Parameters
     ----------
@@ -103,7 +103,7 @@ def arc_transform(curvature, bending_plane, arc_length) -> np.ndarray:
 
 
 def section_transforms(config: Configuration) -> np.ndarray:
-    """Transforms of the end of every section in the base frame.
+    """Compute the frame at the end of every section, in the base frame.
 
     Parameters
     ----------
@@ -124,12 +124,12 @@ def section_transforms(config: Configuration) -> np.ndarray:
 
 
 def tip_transform(config: Configuration) -> np.ndarray:
-    """Transform of the tip in the base frame, shape (..., 4, 4)."""
+    """Return the tip transform in the base frame, shape (..., 4, 4)."""
     return section_transforms(config)[..., -1, :, :]
 
 
 def backbone_transforms(config: Configuration, samples_per_section: int) -> np.ndarray:
-    """Sampled poses along the backbone, base first, tip last.
+    """Sample poses along the backbone, base first, tip last.
 
     Parameters
     ----------

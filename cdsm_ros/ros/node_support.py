@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from typing import Callable, Optional, Sequence, TypeVar
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
-from rclpy.executors import ExternalShutdownException, Executor, SingleThreadedExecutor
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 _TYPES = {
@@ -84,6 +85,22 @@ def declare(node: Node, name: str, default, description: str, *,
         else:
             descriptor.additional_constraints = f'each element in [{lo}, {hi}]'
     return node.declare_parameter(name, default, descriptor).value
+
+
+class DrainingMultiThreadedExecutor(MultiThreadedExecutor):
+    """A MultiThreadedExecutor whose ``shutdown`` waits for the callbacks still running.
+
+    rclpy 7.1.6's ``Executor.shutdown`` sets its shutdown flag and then tests the same flag
+    before waiting, so it destroys its guard conditions while callbacks submitted by the
+    last ``spin_once`` still run in the thread pool; they fail with "cannot use Destroyable
+    because destruction was requested". Call this after spinning has stopped: it lets the
+    pool finish first, then cleans up.
+    """
+
+    def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
+        """Wait until the running callbacks have returned, then shut the executor down."""
+        self._executor.shutdown(wait=True)      # the thread pool of MultiThreadedExecutor
+        return super().shutdown(timeout_sec)
 
 
 def spin_node(node_factory: Callable[[], N], args: Optional[Sequence[str]] = None,

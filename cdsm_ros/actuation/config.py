@@ -1,0 +1,271 @@
+"""The actuation stack from a plain dict of parameters, without ROS.
+
+:class:`ActuationConfig` holds the ``actuation:`` block of ``config/cdsm.yaml`` (its defaults
+*are* that block: the node declares its ROS parameters from :data:`DEFAULTS`), validates it,
+and builds an :class:`ActuationStack` (simulator if requested, motor bus, spool mapping, bus
+load budget). ``cdsm run``, the bringup and the actuator node all go through here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+import logging
+import math
+from pathlib import Path
+from typing import Any, Dict, Mapping, Optional, Tuple, Union
+
+import can
+
+from cdsm_ros.actuation.bus_load import BusLoad, check_bus_load
+from cdsm_ros.actuation.errors import ConfigError
+from cdsm_ros.actuation.motor_bus import MotorBus
+from cdsm_ros.actuation.protocols import available_protocols
+from cdsm_ros.actuation.sim import MotorSimulator
+from cdsm_ros.actuation.spool import SpoolMapping
+
+_log = logging.getLogger(__name__)
+
+PREFIX = 'actuation.'
+
+# Name -> (default, description with unit). Must equal the `actuation:` block of
+# config/cdsm.yaml (a test checks it), so that no parameters at all run the simulated robot.
+SPEC: Dict[str, Tuple[Any, str]] = {
+    'interface': ('virtual', 'python-can interface: virtual | socketcan | ...'),
+    'channel': ('cdsm_sim', 'CAN channel (virtual channel name, or can0 / vcan0)'),
+    'bitrate': (1000000, 'CAN bitrate [bit/s] (bus-load budget; socketcan sets its own)'),
+    'protocol': ('odrive_cansimple', 'motor protocol module'),
+    'node_ids': ([1, 2, 3], 'CAN node id of each motor, 0..63'),
+    'motor_names': (['motor_1', 'motor_2', 'motor_3'], 'motor names (JointState names)'),
+    'simulate': (True, 'run the motor simulator in this process on interface/channel'),
+    'enable_on_start': (True, 'closed loop at start (false: wait for ~/enable)'),
+    'control_rate': (100.0, 'setpoint send and state publish rate [Hz]'),
+    'feedback_timeout': (0.5, 'a motor silent for longer is stale [s]'),
+    'spool_radius': ([0.010, 0.010, 0.010], 'spool radius per motor [m], > 0'),
+    'winding_sign': ([1.0, 1.0, 1.0], '+1: a positive angle winds the cable (shortens it), or -1'),
+    'rest_length': ([0.085, 0.085, 0.085], 'cable length at the zero angle [m]'),
+    'zero_angle': ([0.0, 0.0, 0.0], 'motor angle of the rest length [rad]'),
+    'angle_min': ([-2.0, -2.0, -2.0], 'lowest allowed motor angle [rad]'),
+    'angle_max': ([2.0, 2.0, 2.0], 'highest allowed motor angle [rad]'),
+    'encoder_rate': (100.0, 'cyclic encoder feedback rate of each drive [Hz] (budget, sim)'),
+    'heartbeat_rate': (10.0, 'cyclic heartbeat rate of each drive [Hz] (budget, sim)'),
+    'max_bus_load': (0.5, 'refuse configurations above this worst-case bus load [0..1]'),
+    'velocity_limit': (20.0, 'drive velocity limit sent on enable [rad/s]; 0: keep the '
+                       "drive's own"),
+    'current_limit': (10.0, 'drive current limit sent with velocity_limit [A]'),
+    'accel_limit': (200.0, 'simulated drives: acceleration limit [rad/s^2]'),
+    'send_timeout': (0.01, 'timeout of each CAN send [s]'),
+    'diagnostics_period': (1.0, 'period of /diagnostics [s]'),
+}
+DEFAULTS: Dict[str, Any] = {k: v[0] for k, v in SPEC.items()}
+
+
+def _list(name: str, value, kind) -> tuple:
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
+        raise ConfigError(f'actuation.{name}: expected a list, got {value!r}')
+    try:
+        out = tuple(kind(v) for v in value)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'actuation.{name}: {exc}') from None
+    return out
+
+
+@dataclass(frozen=True)
+class ActuationConfig:
+    """Validated actuation parameters (SI units; see :data:`SPEC` for each one)."""
+
+    interface: str = DEFAULTS['interface']
+    channel: str = DEFAULTS['channel']
+    bitrate: int = DEFAULTS['bitrate']
+    protocol: str = DEFAULTS['protocol']
+    node_ids: Tuple[int, ...] = tuple(DEFAULTS['node_ids'])
+    motor_names: Tuple[str, ...] = tuple(DEFAULTS['motor_names'])
+    simulate: bool = DEFAULTS['simulate']
+    enable_on_start: bool = DEFAULTS['enable_on_start']
+    control_rate: float = DEFAULTS['control_rate']
+    feedback_timeout: float = DEFAULTS['feedback_timeout']
+    spool_radius: Tuple[float, ...] = tuple(DEFAULTS['spool_radius'])
+    winding_sign: Tuple[float, ...] = tuple(DEFAULTS['winding_sign'])
+    rest_length: Tuple[float, ...] = tuple(DEFAULTS['rest_length'])
+    zero_angle: Tuple[float, ...] = tuple(DEFAULTS['zero_angle'])
+    angle_min: Tuple[float, ...] = tuple(DEFAULTS['angle_min'])
+    angle_max: Tuple[float, ...] = tuple(DEFAULTS['angle_max'])
+    encoder_rate: float = DEFAULTS['encoder_rate']
+    heartbeat_rate: float = DEFAULTS['heartbeat_rate']
+    max_bus_load: float = DEFAULTS['max_bus_load']
+    velocity_limit: float = DEFAULTS['velocity_limit']
+    current_limit: float = DEFAULTS['current_limit']
+    accel_limit: float = DEFAULTS['accel_limit']
+    send_timeout: float = DEFAULTS['send_timeout']
+    diagnostics_period: float = DEFAULTS['diagnostics_period']
+    spool: SpoolMapping = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        for name in ('interface', 'channel', 'protocol'):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise ConfigError(f'actuation.{name} must be a non-empty string')
+        if self.protocol not in available_protocols():
+            raise ConfigError(f'actuation.protocol {self.protocol!r} is not one of '
+                              f'{available_protocols()}')
+        set_(self, 'node_ids', _list('node_ids', self.node_ids, int))
+        set_(self, 'motor_names', _list('motor_names', self.motor_names, str))
+        n = len(self.node_ids)
+        if n == 0 or len(set(self.node_ids)) != n:
+            raise ConfigError(f'actuation.node_ids must be distinct and non-empty, got '
+                              f'{list(self.node_ids)}')
+        bad = [i for i in self.node_ids if not 0 <= i <= 63]
+        if bad:
+            raise ConfigError(f'actuation.node_ids must be in 0..63, got {bad}')
+        if len(self.motor_names) != n or len(set(self.motor_names)) != n:
+            raise ConfigError(f'actuation.motor_names: expected {n} distinct names (one per '
+                              f'node id), got {list(self.motor_names)}')
+        for name in ('spool_radius', 'winding_sign', 'rest_length', 'zero_angle', 'angle_min',
+                     'angle_max'):
+            values = _list(name, getattr(self, name), float)
+            if len(values) != n:
+                raise ConfigError(f'actuation.{name}: expected {n} values (one per motor), '
+                                  f'got {len(values)}')
+            set_(self, name, values)
+        for name in ('simulate', 'enable_on_start'):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f'actuation.{name} must be true or false')
+        set_(self, 'bitrate', int(self.bitrate))
+        positive = ('bitrate', 'control_rate', 'feedback_timeout', 'max_bus_load',
+                    'accel_limit', 'send_timeout', 'diagnostics_period')
+        for name in positive + ('encoder_rate', 'heartbeat_rate', 'velocity_limit',
+                                'current_limit'):
+            value = float(getattr(self, name))
+            if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
+                op = '>' if name in positive else '>='
+                raise ConfigError(f'actuation.{name} must be finite and {op} 0, got {value}')
+        if self.max_bus_load > 1.0:
+            raise ConfigError(f'actuation.max_bus_load must be <= 1, got {self.max_bus_load}')
+        if self.simulate and self.encoder_rate == 0:
+            raise ConfigError('actuation.encoder_rate must be > 0 Hz with simulate: true')
+        set_(self, 'spool', SpoolMapping(
+            radius=self.spool_radius, winding_sign=self.winding_sign,
+            rest_length=self.rest_length, zero_angle=self.zero_angle,
+            angle_min=self.angle_min, angle_max=self.angle_max, names=self.motor_names))
+
+    @property
+    def n_motors(self) -> int:
+        """Number of motors."""
+        return len(self.node_ids)
+
+    @classmethod
+    def from_params(cls, params: Optional[Mapping[str, Any]] = None) -> 'ActuationConfig':
+        """Build from a dict: the ``actuation:`` block, or keys prefixed ``actuation.``.
+
+        Missing keys take the defaults; unknown keys are an error (a typo must not silently
+        run the defaults).
+
+        Raises
+        ------
+        ConfigError
+            Unknown key or invalid value (names the parameter).
+        """
+        values = {}
+        for key, value in (params or {}).items():
+            name = key[len(PREFIX):] if key.startswith(PREFIX) else key
+            if name not in SPEC:
+                raise ConfigError(f'unknown actuation parameter {key!r}; known: {sorted(SPEC)}')
+            values[name] = value
+        return cls(**values)
+
+    @classmethod
+    def from_yaml(cls, path: Union[str, Path], node: str = '/**') -> 'ActuationConfig':
+        """Read the ``actuation:`` block of a ROS params file (``/**: ros__parameters:``)."""
+        import yaml
+        with open(path, encoding='utf-8') as f:
+            data = yaml.safe_load(f) or {}
+        try:
+            block = data[node]['ros__parameters'].get('actuation', {})
+        except (KeyError, TypeError, AttributeError):
+            raise ConfigError(f'{path}: no {node}/ros__parameters section') from None
+        return cls.from_params(block)
+
+    def to_params(self) -> Dict[str, Any]:
+        """Plain dict of the parameters (lists for arrays), the inverse of from_params."""
+        out = {}
+        for f in fields(self):
+            if f.init:
+                value = getattr(self, f.name)
+                out[f.name] = list(value) if isinstance(value, tuple) else value
+        out['winding_sign'] = [float(v) for v in self.winding_sign]
+        return out
+
+    def bus_load(self) -> BusLoad:
+        """Worst-case bus load of this configuration; BusLoadError above max_bus_load."""
+        return check_bus_load(self.n_motors, self.control_rate, self.encoder_rate,
+                              self.heartbeat_rate, self.bitrate, self.max_bus_load)
+
+    def build(self, bus: Optional[can.BusABC] = None) -> 'ActuationStack':
+        """Open everything: bus load check, simulator (if ``simulate``), motor bus.
+
+        Parameters
+        ----------
+        bus : can.BusABC, optional
+            Use this bus for the motors instead of opening ``interface``/``channel``.
+
+        Raises
+        ------
+        BusLoadError, ConfigError, MotorBusError
+        """
+        return ActuationStack(self, bus=bus)
+
+
+class ActuationStack:
+    """Simulator (optional), motor bus and spool mapping of one configuration.
+
+    Use :meth:`ActuationConfig.build`. ``close()`` makes the motors idle, then stops the
+    simulator; it is safe to call twice.
+    """
+
+    def __init__(self, config: ActuationConfig, bus: Optional[can.BusABC] = None):
+        self.config = config
+        self.load = config.bus_load()
+        self.spool = config.spool
+        self.simulator: Optional[MotorSimulator] = None
+        if config.simulate:
+            # Started first, so the drives listen before the host sends its first command.
+            self.simulator = MotorSimulator(
+                config.node_ids, channel=config.channel, interface=config.interface,
+                encoder_rate=config.encoder_rate, heartbeat_rate=config.heartbeat_rate,
+                velocity_limit=config.velocity_limit or 20.0, accel_limit=config.accel_limit,
+                tick=min(0.005, 0.5 / max(config.encoder_rate, config.heartbeat_rate)))
+        try:
+            kwargs = {'receive_own_messages': False} if config.interface == 'virtual' else {}
+            self.bus = MotorBus(
+                config.node_ids, bus=bus, interface=config.interface, channel=config.channel,
+                bitrate=config.bitrate if config.interface != 'virtual' else None,
+                protocol=config.protocol, feedback_timeout=config.feedback_timeout,
+                send_timeout=config.send_timeout, bus_kwargs=kwargs)
+        except Exception:
+            if self.simulator is not None:
+                self.simulator.close()
+            raise
+        _log.info('actuation: %d motors, bus load %s', config.n_motors, self.load.summary())
+        if config.enable_on_start:
+            self.enable()
+
+    def enable(self) -> int:
+        """Send the limits (if configured) and closed loop to every motor; failures."""
+        failures = 0
+        if self.config.velocity_limit > 0:
+            failures += self.bus.set_limits(self.config.velocity_limit,
+                                            self.config.current_limit)
+        return failures + self.bus.enable()
+
+    def close(self) -> None:
+        """Motors idle, receive thread stopped, simulator stopped (idempotent)."""
+        try:
+            self.bus.close()
+        finally:
+            if self.simulator is not None:
+                self.simulator.close()
+
+    def __enter__(self) -> 'ActuationStack':
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()

@@ -1,0 +1,60 @@
+"""The motor simulator alone, for a second process on a shared CAN channel (e.g. vcan0).
+
+It reads the same ``actuation.*`` parameters as the actuator node (one params file for the
+suite): interface, channel, node_ids, encoder_rate, heartbeat_rate, velocity_limit,
+accel_limit. Run the actuator node with ``actuation.simulate: false`` beside it. The
+``virtual`` interface is in-process only, so this node is useful with SocketCAN (vcan0).
+"""
+
+from __future__ import annotations
+
+from typing import List, Optional
+
+from rclpy.node import Node
+
+from cdsm_ros.actuation.config import PREFIX, SPEC
+from cdsm_ros.actuation.sim import MotorSimulator
+from cdsm_ros.ros.node_support import declare, spin_node
+
+_USED = ('interface', 'channel', 'node_ids', 'encoder_rate', 'heartbeat_rate',
+         'velocity_limit', 'accel_limit')
+
+
+class MotorSimNode(Node):
+    """Simulated drives on ``actuation.interface``/``actuation.channel``.
+
+    Parameters
+    ----------
+    node_name : str
+        ROS node name.
+    **kwargs
+        Passed to ``rclpy.node.Node``.
+    """
+
+    def __init__(self, node_name: str = 'motor_sim_node', **kwargs):
+        super().__init__(node_name, **kwargs)
+        p = {}
+        for name in _USED:
+            default, description = SPEC[name]
+            p[name] = declare(self, PREFIX + name, default, description, read_only=True,
+                              minimum=0.0 if isinstance(default, float) else None)
+        self.simulator = MotorSimulator(
+            list(p['node_ids']), interface=p['interface'], channel=p['channel'],
+            encoder_rate=p['encoder_rate'], heartbeat_rate=p['heartbeat_rate'],
+            velocity_limit=p['velocity_limit'] or 20.0, accel_limit=p['accel_limit'])
+        self.get_logger().info(
+            f'simulating drives {list(p["node_ids"])} on {p["interface"]}:{p["channel"]}')
+
+    def destroy_node(self):
+        """Stop the simulator, then the node."""
+        self.simulator.close()
+        return super().destroy_node()
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the simulator node (``ros2 run cdsm_ros motor_sim_node``)."""
+    return spin_node(MotorSimNode, args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

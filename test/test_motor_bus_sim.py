@@ -1,0 +1,301 @@
+"""MotorBus against MotorSimulator on a private virtual channel per test."""
+
+import math
+import time
+import uuid
+
+import can
+from can.interfaces.virtual import VirtualBus
+import numpy as np
+import pytest
+
+from cdsm_ros.actuation.config import ActuationConfig
+from cdsm_ros.actuation.errors import ConfigError, MotorBusError
+from cdsm_ros.actuation.motor_bus import MotorBus
+from cdsm_ros.actuation.protocols import odrive
+from cdsm_ros.actuation.protocols.odrive import AxisState, ODriveError
+from cdsm_ros.actuation.sim import MotorSimulator
+
+IDS = (1, 2, 3)
+TIMEOUT = 0.15  # s, feedback timeout of the bus under test (shrunk to keep tests fast)
+
+
+def wait_until(condition, timeout=5.0, what=None):
+    """Poll until ``condition()`` is truthy; fail with ``what`` at the deadline."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout} s waiting for {what or condition}')
+        time.sleep(0.002)
+
+
+@pytest.fixture
+def channel():
+    return f'test-{uuid.uuid4().hex}'
+
+
+@pytest.fixture
+def sim(channel):
+    s = MotorSimulator(IDS, channel=channel, tick=0.002, encoder_rate=200.0,
+                       heartbeat_rate=50.0, initial_positions=[0.1, -0.2, 0.3],
+                       velocity_limit=30.0, accel_limit=600.0)
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def bus(channel, sim):
+    b = MotorBus(IDS, interface='virtual', channel=channel, feedback_timeout=TIMEOUT,
+                 bus_kwargs={'receive_own_messages': False})
+    yield b
+    b.close()
+
+
+@pytest.fixture
+def raw(channel):
+    """Open a third party on the channel (another host, or a test probe)."""
+    b = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
+    yield b
+    b.shutdown()
+
+
+def fresh(bus):
+    return not bus.stale()
+
+
+def test_feedback_comes_back(sim, bus):
+    wait_until(lambda: fresh(bus), what='feedback of every motor')
+    pos, vel = bus.positions()
+    np.testing.assert_allclose(pos, [0.1, -0.2, 0.3], atol=1e-6)
+    np.testing.assert_array_equal(vel, 0.0)
+    for s in bus.states():
+        assert s.axis_state == AxisState.IDLE and not s.enabled and s.axis_error == 0
+    assert bus.stats().rx_frames > 0 and bus.stats().unknown_frames == 0
+
+
+def test_never_heard_is_stale(channel):
+    with MotorBus([7], interface='virtual', channel=channel, feedback_timeout=TIMEOUT) as b:
+        assert b.stale() == [7]
+        assert math.isinf(b.state(7).age())
+
+
+def test_enable_and_commands_reach_the_simulator(sim, bus):
+    wait_until(lambda: fresh(bus))
+    assert bus.enable() == 0
+    wait_until(lambda: all(s.enabled for s in bus.states()), what='closed loop reported')
+    assert sim.motor(1).closed_loop and sim.motor(1).input_mode == odrive.InputMode.PASSTHROUGH
+    target = [1.0, -1.5, 0.25]
+    assert bus.set_positions(target) == 0
+    wait_until(lambda: np.allclose([sim.motor(n).input_pos for n in IDS], target, atol=1e-6),
+               what='setpoints at the simulator')
+    wait_until(lambda: np.allclose(bus.positions()[0], target, atol=1e-5),
+               what='feedback at the targets')
+    assert all(s.trajectory_done for s in bus.states()) or wait_until(
+        lambda: all(s.trajectory_done for s in bus.states()))
+
+
+def test_motion_respects_the_velocity_limit_sent_with_set_limits(sim, bus):
+    wait_until(lambda: fresh(bus))
+    bus.set_limits(velocity_limit=5.0, current_limit=3.0)
+    bus.enable()
+    wait_until(lambda: abs(sim.motor(1).velocity_limit - 5.0) < 1e-5 and sim.motor(1).closed_loop)
+    assert sim.motor(1).current_limit == pytest.approx(3.0)
+    bus.set_positions([3.0, 3.0, 3.0])
+    seen = []
+    wait_until(lambda: seen.append(bus.positions()[1]) or np.allclose(
+        bus.positions()[0], 3.0, atol=1e-5), what='arrival')
+    speeds = np.abs(np.array(seen))
+    assert np.nanmax(speeds) <= 5.0 * (1 + 1e-5)  # float32 on the wire
+    assert np.nanmax(speeds) > 0.0
+
+
+def test_stale_when_a_drive_goes_silent_and_fresh_again(sim, bus):
+    wait_until(lambda: fresh(bus))
+    sim.silence(2)
+    assert wait_until(lambda: bus.stale(), what='stale motor') == [2]
+    assert bus.state(2).is_stale(TIMEOUT)
+    sim.silence(2, False)
+    wait_until(lambda: fresh(bus), what='motor 2 back')
+
+
+def test_dropped_frames_make_the_motors_stale(sim, bus):
+    wait_until(lambda: fresh(bus))
+    sim.drop_probability = 1.0
+    wait_until(lambda: bus.stale() == list(IDS), what='all stale')
+    sim.drop_probability = 0.0
+    wait_until(lambda: fresh(bus))
+
+
+def test_delayed_frames_longer_than_the_timeout_make_the_motors_stale(sim, bus):
+    wait_until(lambda: fresh(bus))
+    sim.delay = 30.0  # frames are held far beyond the test: nothing arrives
+    wait_until(lambda: bus.stale() == list(IDS), what='all stale')
+    sim.delay = 0.0
+    wait_until(lambda: fresh(bus))
+
+
+def test_axis_error_is_surfaced_and_cleared(sim, bus):
+    wait_until(lambda: fresh(bus))
+    bus.enable()
+    wait_until(lambda: all(s.enabled for s in bus.states()))
+    sim.raise_axis_error(3, ODriveError.DRV_FAULT)
+    assert wait_until(lambda: bus.faulted(), what='fault reported') == [3]
+    s = bus.state(3)
+    assert s.axis_error == ODriveError.DRV_FAULT and not s.enabled
+    bus.enable([3])  # a faulted drive refuses to arm
+    wait_until(lambda: sim.motor(3).received.get('SetAxisState', 0) >= 2)
+    assert not sim.motor(3).closed_loop
+    bus.clear_errors([3])
+    wait_until(lambda: sim.motor(3).axis_error == 0)
+    wait_until(lambda: not bus.faulted() and bus.state(3).stamp > s.stamp)
+    bus.enable([3])
+    wait_until(lambda: bus.state(3).enabled)
+
+
+def test_estop_latches_an_error_on_every_drive(sim, bus):
+    wait_until(lambda: fresh(bus))
+    bus.enable()
+    wait_until(lambda: all(s.enabled for s in bus.states()))
+    assert bus.estop() == 0
+    wait_until(lambda: bus.faulted() == list(IDS), what='Estop reported')
+    for n in IDS:
+        assert bus.state(n).axis_error & ODriveError.ESTOP_REQUESTED
+        assert sim.motor(n).axis_state == AxisState.IDLE
+
+
+def test_close_twice_leaves_the_motors_idle(sim, channel):
+    b = MotorBus(IDS, interface='virtual', channel=channel, feedback_timeout=TIMEOUT)
+    wait_until(lambda: fresh(b))
+    b.enable()
+    wait_until(lambda: all(sim.motor(n).closed_loop for n in IDS))
+    b.close()
+    b.close()
+    assert b.closed
+    wait_until(lambda: not any(sim.motor(n).closed_loop for n in IDS), what='idle after close')
+    with pytest.raises(MotorBusError, match='closed'):
+        b.set_positions([0.0, 0.0, 0.0])
+
+
+def test_a_bus_passed_in_is_not_shut_down(sim, channel):
+    shared = can.Bus(interface='virtual', channel=channel, receive_own_messages=False)
+    try:
+        with MotorBus(IDS, bus=shared, feedback_timeout=TIMEOUT) as b:
+            wait_until(lambda: fresh(b))
+        shared.send(odrive.encode(1, odrive.SetInputPos(0.5)), timeout=0.1)  # still open
+        wait_until(lambda: sim.motor(1).input_pos == pytest.approx(0.5, abs=1e-6))
+    finally:
+        shared.shutdown()
+
+
+def test_unknown_and_bad_frames_are_counted_not_fatal(sim, bus, raw):
+    wait_until(lambda: fresh(bus))
+    before = bus.stats()
+    raw.send(can.Message(arbitration_id=1 << 5 | 0x1E, data=b'', is_extended_id=False))
+    raw.send(can.Message(arbitration_id=0x029, data=b'\x00\x00', is_extended_id=False))
+    wait_until(lambda: bus.stats().unknown_frames == before.unknown_frames + 2)
+    nan = odrive.encode(2, odrive.EncoderEstimates(0.0, 0.0))
+    nan.data = bytearray(b'\x00\x00\xc0\x7f') + nan.data[4:]  # a NaN position
+    raw.send(nan)
+    wait_until(lambda: bus.stats().bad_frames == before.bad_frames + 1)
+    assert math.isfinite(bus.state(2).position)
+    # Frames of other node ids never reach the bus (filters).
+    rx = bus.stats().rx_frames
+    raw.send(odrive.encode(9, odrive.Heartbeat()))
+    raw.send(odrive.encode(1, odrive.Heartbeat(0, AxisState.IDLE, 0, True)))
+    wait_until(lambda: bus.stats().rx_frames > rx)
+    assert bus.stats().unknown_frames == before.unknown_frames + 2
+    wait_until(lambda: fresh(bus), what='still working')
+
+
+def test_rtr_request_is_answered(sim, bus, raw):
+    wait_until(lambda: fresh(bus))
+    sim.raise_axis_error(2, ODriveError.MOTOR_OVER_TEMP)
+    raw.send(odrive.encode(2, odrive.Request(odrive.Cmd.GET_ERROR)))
+    wait_until(lambda: bus.state(2).disarm_reason == ODriveError.MOTOR_OVER_TEMP,
+               what='Get_Error answer')
+
+
+def test_send_failures_are_counted(sim, bus, monkeypatch):
+    def broken(msg, timeout=None):
+        raise can.CanOperationError('bus off')
+    monkeypatch.setattr(bus.bus, 'send', broken)
+    assert bus.set_positions([0.0, 0.0, 0.0]) == 3
+    assert bus.stats().send_failures == 3
+    bus.close()  # IDLE cannot be sent: logged, not raised
+    assert bus.stats().send_failures == 6
+
+
+def test_receive_errors_do_not_kill_the_receive_thread(sim, channel):
+    class Flaky(VirtualBus):
+        failures = 3
+
+        def _recv_internal(self, timeout):
+            if Flaky.failures:
+                Flaky.failures -= 1
+                raise can.CanOperationError('glitch')
+            return super()._recv_internal(timeout)
+
+    flaky = Flaky(channel=channel, receive_own_messages=False)
+    try:
+        with MotorBus(IDS, bus=flaky, feedback_timeout=TIMEOUT) as b:
+            wait_until(lambda: fresh(b), what='feedback after receive errors')
+            assert b.stats().receive_errors == 3
+    finally:
+        flaky.shutdown()
+
+
+def test_send_uses_a_timeout(sim, bus, monkeypatch):
+    seen = []
+    real = bus.bus.send
+    monkeypatch.setattr(bus.bus, 'send', lambda msg, timeout=None: seen.append(timeout) or
+                        real(msg, timeout))
+    bus.set_positions([0.0, 0.0, 0.0])
+    assert seen == [bus.send_timeout] * 3 and all(t > 0 for t in seen)
+
+
+def test_standard_ids_only(sim, bus, raw):
+    wait_until(lambda: fresh(bus))
+    bus.enable()
+    got = wait_until(lambda: raw.recv(0.5), what='a frame of the host')
+    assert got.is_extended_id is False
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'node_ids': []}, 'non-empty'), ({'node_ids': [1, 1]}, 'distinct'),
+    ({'node_ids': [1], 'interface': 'virtual'}, 'interface and channel'),
+    ({'node_ids': [64], 'interface': 'virtual', 'channel': 'x'}, 'node id'),
+    ({'node_ids': [1], 'interface': 'virtual', 'channel': 'x', 'feedback_timeout': 0.0},
+     'timeout'),
+])
+def test_invalid_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        MotorBus(**kwargs)
+
+
+def test_missing_interface_raises_motor_bus_error():
+    with pytest.raises(MotorBusError, match='cannot open CAN interface'):
+        MotorBus([1], interface='socketcan', channel='cdsm-no-such-can')
+
+
+def test_unknown_node_ids_in_commands(bus):
+    with pytest.raises(ConfigError, match='not on this bus'):
+        bus.enable([9])
+    with pytest.raises(ConfigError, match='expected 3 positions'):
+        bus.set_positions([0.0])
+
+
+def test_the_whole_stack_from_a_dict_without_ros(channel):
+    cfg = ActuationConfig.from_params({'actuation.channel': channel, 'feedback_timeout': 0.2})
+    with cfg.build() as stack:
+        assert stack.simulator is not None and stack.load.fraction == pytest.approx(0.08505)
+        wait_until(lambda: all(s.enabled for s in stack.bus.states()), what='enabled on start')
+        angles = stack.spool.check_lengths([0.080, 0.085, 0.090])
+        stack.bus.set_positions(angles)
+        wait_until(lambda: np.allclose(stack.spool.angles_to_lengths(stack.bus.positions()[0]),
+                                       [0.080, 0.085, 0.090], atol=1e-7))
+        sim = stack.simulator
+    stack.close()  # twice is fine
+    assert not any(sim.motor(n).closed_loop for n in IDS)
