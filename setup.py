@@ -34,6 +34,7 @@ setup(
             'workspace_node = cdsm_ros.ros.workspace_node:main',
             'bringup = cdsm_ros.ros.bringup:main',
             'trial_runner = cdsm_ros.ros.trial_runner:main',
+            'recorder = cdsm_ros.ros.recorder:main',
         ],
     },
 )

@@ -11,9 +11,10 @@ import os
 import sys
 from typing import List, Optional
 
-from cdsm_ros.cli import fk
+from cdsm_ros.cli import fk, run, workspace
+from cdsm_ros.cli import record, report, shapes, trial
 
-SUBCOMMANDS = [fk]
+SUBCOMMANDS = [fk, workspace, run, trial, record, report, shapes]
 
 
 class UsageError(ValueError):

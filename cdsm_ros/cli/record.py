@@ -1,0 +1,84 @@
+"""``cdsm record``: record the suite's topics into a rosbag2 bag (no rosbag2 needed)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+from cdsm_ros.cli.common import finite_float, print_json
+from cdsm_ros.recording.bag_writer import STORAGES
+from cdsm_ros.topics import SUITE_TOPICS
+
+
+def add_parser(sub) -> None:
+    """Register ``record``."""
+    p = sub.add_parser(
+        'record', help='record topics into a rosbag2 bag (mcap or sqlite3), like ros2 bag '
+                       'record',
+        description='Subscribe raw (CDR) to topics and write a rosbag2 bag (metadata version '
+                    '9, the Jazzy format) with the offered QoS of each topic; readable by ros2 '
+                    'bag, rosbags and mcap. Runs until Ctrl-C (the bag is closed cleanly) or '
+                    '--duration. A killed recorder leaves a storage file: recover it with '
+                    '--recover DIR (or "ros2 bag reindex DIR" on a ROS install).')
+    p.add_argument('topics', nargs='*', metavar='TOPIC',
+                   help='topics to record (default: everything the suite publishes: '
+                        f'{", ".join(SUITE_TOPICS)})')
+    p.add_argument('--output', '-o', metavar='DIR',
+                   help='bag directory to create (default: cdsm_YYYY_MM_DD-HH_MM_SS)')
+    p.add_argument('--storage', '-s', choices=sorted(STORAGES), default='mcap',
+                   help='storage plugin (default: mcap, as Jazzy)')
+    p.add_argument('--duration', type=finite_float, metavar='S',
+                   help='stop after S seconds (default: until Ctrl-C)')
+    p.add_argument('--recover', metavar='DIR',
+                   help='instead of recording: copy what a crashed recording DIR left into '
+                        'a complete bag DIR_recovered (or --output)')
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Record until Ctrl-C / --duration; print the counts as JSON."""
+    if args.recover:
+        from cdsm_ros.recording import recover_bag
+        path = recover_bag(args.recover, args.output)
+        print_json({'recovered': str(path)})
+        return 0
+    if args.duration is not None and args.duration <= 0:
+        raise ValueError(f'--duration {args.duration} is not allowed: it must be > 0 s')
+    output = args.output or time.strftime('cdsm_%Y_%m_%d-%H_%M_%S')
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from cdsm_ros.ros.recorder import Recorder
+
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    recorder = None
+    # SIGTERM (kill, systemd) closes the bag like Ctrl-C does.
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        recorder = Recorder(output, args.topics or None, args.storage, context=context)
+        executor.add_node(recorder)
+        print(f'recording to {output} ({args.storage}); Ctrl-C to stop', file=sys.stderr)
+        end = None if args.duration is None else time.monotonic() + args.duration
+        try:
+            while end is None or time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.1)
+        except KeyboardInterrupt:
+            pass
+        counts = recorder.counts
+        path = recorder.close()
+        print_json({'bag': str(path), 'storage': args.storage, 'counts': counts,
+                    'not_seen': [t for t in recorder.topics if t not in counts]})
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if recorder is not None:
+            executor.remove_node(recorder)
+            recorder.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)

@@ -1,0 +1,80 @@
+"""``cdsm run``: the main job - the suite on the simulated bus, the paper's Table 1 played.
+
+Starts the whole suite in this process (as the ``bringup`` executable does), plays the
+paper's four cable sets through the motors, prints the measured tip beside the paper's
+figure, then keeps serving (topics and services for ``ros2`` tools, RViz, recording) until
+Ctrl-C. ``--once`` exits after the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+
+from cdsm_ros.cli.common import add_params_argument
+
+
+def add_parser(sub) -> None:
+    """Register ``run``."""
+    p = sub.add_parser(
+        'run', help='run the suite (simulated CAN bus by default) and play the paper table',
+        description='Start actuator, simulator, kinematics and workspace nodes in this '
+                    "process, play the paper's Table 1 cable sets through the motors and "
+                    'print the measured tip poses, then serve until Ctrl-C.')
+    add_params_argument(p)
+    p.add_argument('--once', action='store_true', help='exit after the table')
+    p.add_argument('--timeout', type=float, default=15.0, metavar='S',
+                   help='seconds to wait for each cable set to settle (default 15)')
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the suite, play the table, serve."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.task import Future
+
+    from cdsm_ros.params_file import load_params
+    from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
+    from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor
+    from cdsm_ros.ros.paper_run import PaperTableRunner, play_table
+
+    ros_args = ['--ros-args', '--params-file', args.params] if args.params else []
+    if args.params:
+        load_params(args.params, 'cdsm')            # a bad file is refused before ROS starts
+    rclpy.init(args=['cdsm'] + ros_args)
+    nodes = []
+    executor = None
+    table_done = Future()
+    try:
+        nodes = create_nodes()
+        kinematics = next(n for n in nodes if n.get_name() == 'kinematics_node')
+        runner = PaperTableRunner(kinematics.model.cable_names)
+        nodes.append(runner)
+        executor = DrainingMultiThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+
+        def job() -> None:
+            # Waits on messages, so it runs beside the executor rather than in a callback.
+            try:
+                play_table(runner, lambda line: print(line, flush=True), args.timeout)
+                table_done.set_result(0)
+            except TimeoutError as exc:
+                print(f'cdsm run: error: {exc}', file=sys.stderr, flush=True)
+                table_done.set_result(1)
+
+        threading.Thread(target=job, name='paper-table', daemon=True).start()
+        executor.spin_until_future_complete(table_done)
+        if table_done.result() == 0 and not args.once:
+            print('serving: topics and services are up; Ctrl-C to stop', flush=True)
+            executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        destroy_nodes(nodes)
+        rclpy.try_shutdown()
+    return table_done.result() if table_done.done() else 130

@@ -1,0 +1,115 @@
+"""``cdsm trial FILE``: play a trial on the running suite (and optionally record it)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from cdsm_ros.cli.common import add_params_argument, read_params
+from cdsm_ros.recording.bag_writer import STORAGES
+from cdsm_ros.trials import load_trial, Schedule, TrialLimits
+
+
+def add_parser(sub) -> None:
+    """Register ``trial``."""
+    p = sub.add_parser(
+        'trial', help='play a trial file on the running suite (optionally record it)',
+        description='Play a trial (config/trials/*.yaml) through motor_commands / '
+                    'cable_length_commands: wait for the actuator, ramp and hold each step, '
+                    'show one progress line on stderr, exit 0 when done. Every step is '
+                    'checked against the limits and the model first; a refused trial moves '
+                    'nothing and exits 2.')
+    p.add_argument('file', metavar='FILE', help='trial YAML')
+    add_params_argument(p)
+    p.add_argument('--record', metavar='DIR',
+                   help="record the suite's topics while playing into this new bag")
+    p.add_argument('--storage', choices=sorted(STORAGES), default='mcap',
+                   help='bag storage with --record (default: mcap)')
+    p.add_argument('--rate', type=float, default=50.0, metavar='HZ',
+                   help='setpoint publish rate (default: 50)')
+    p.add_argument('--timeout', type=float, default=10.0, metavar='S',
+                   help='longest wait for the actuator to subscribe (default: 10)')
+    p.add_argument('--check', action='store_true',
+                   help='only validate the trial and print its steps; start nothing')
+    p.set_defaults(run=run)
+
+
+def _progress(sp) -> None:
+    sys.stderr.write(f'\r{sp.progress():<48}')
+    sys.stderr.flush()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate, then play the trial; 0 played, 1 no actuator / failed, 2 refused."""
+    params = read_params(args.params)
+    if not args.rate > 0:
+        raise ValueError(f'--rate {args.rate} is not allowed: it must be > 0 Hz')
+    limits = TrialLimits.from_params(params)
+    trial = load_trial(args.file, limits)            # TrialError (ValueError) -> exit 2
+    Schedule(trial, limits)
+    if args.check:
+        for s in trial.steps:
+            print(f'{s.label}: {s.kind} {[round(float(v), 6) for v in s.values]} '
+                  f'ramp {s.ramp_time:g} s hold {s.hold_time:g} s')
+        print(f'{len(trial.steps)} steps, {trial.duration:g} s')
+        return 0
+    return _play(args, params, trial)
+
+
+def _play(args, params, trial) -> int:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from cdsm_ros.ros.recorder import Recorder
+    from cdsm_ros.ros.trial_runner import LIMIT_PARAMS, TrialRunner
+
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    nodes = []
+    try:
+        recorder = None
+        if args.record:
+            recorder = Recorder(args.record, storage=args.storage, context=context)
+            nodes.append(recorder)
+            executor.add_node(recorder)
+        keep = {k: v for k, v in params.items()
+                if k.startswith('robot.') or k[len('actuation.'):] in LIMIT_PARAMS}
+        overrides = [Parameter(k, value=v) for k, v in keep.items()] + [
+            Parameter('publish_rate', value=float(args.rate)),
+            Parameter('start_timeout', value=float(args.timeout)),
+            Parameter('min_subscribers', value=2 if recorder else 1)]
+
+        def recorder_ready() -> bool:
+            # Start only once the recorder has every topic that has a publisher.
+            recorder.discover()
+            return not recorder.missing()
+        runner = TrialRunner(trial=trial, on_progress=_progress,
+                             ready=recorder_ready if recorder else None,
+                             parameter_overrides=overrides, context=context)
+        nodes.append(runner)
+        executor.add_node(runner)
+        ok = runner.wait(executor)
+        if ok and recorder is not None:
+            # Let the last feedback after the final hold reach the bag.
+            end = time.monotonic() + 0.3
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+        sys.stderr.write('\n')
+        if not ok:
+            print(f'cdsm trial: {runner.error}', file=sys.stderr)
+            return 1
+        if recorder is not None:
+            path = recorder.close()
+            print(f'recorded {sum(recorder.counts.values())} messages to {path}',
+                  file=sys.stderr)
+        return 0
+    finally:
+        for node in reversed(nodes):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)

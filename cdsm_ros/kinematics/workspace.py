@@ -1,0 +1,233 @@
+"""Workspace of the tip: sampling of the actuator space, reach and volume statistics.
+
+Sampling (the paper does not describe its own): the box of allowed cable lengths (from the
+motor angle limits through the spool mapping, or given ranges) is sampled with ``samples``
+seeded uniform random points in its interior plus a grid on its boundary
+(``boundary_grid`` points per edge on each face, corners included). The boundary matters:
+the extremes of the workspace, the maximum reach among them, are reached at the boundary of
+the actuator box (for one section the reach is the straight pose with every cable at its
+maximum, a corner), where interior sampling alone converges slowly. Samples that no robot
+of this geometry can have (``kappa * d >= 1``) are dropped and counted.
+
+Statistics
+----------
+reach
+    Maximum distance of the tip from the base origin [m].
+ellipsoid
+    The axis-aligned ellipsoid whose semi-axes are half the extents of the tip points along
+    x, y and z, centred on their bounding box: ``V = 4/3 pi a b c`` [m^3]. (This is the usual
+    reading of "workspace approximated as an ellipsoid"; it is an approximation, larger than
+    the hull for a bowl-shaped workspace.)
+convex_hull
+    Volume of the convex hull of the tip points (scipy / qhull) [m^3].
+voxels
+    Number of occupied cubic voxels of edge ``voxel_size`` times their volume [m^3]: an
+    estimate of the volume actually covered, which depends on the sample density.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import time
+from typing import Callable, Dict, Optional, Tuple
+
+import numpy as np
+
+from cdsm_ros.kinematics.cables import solve_lengths
+from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.pcc import section_transforms
+
+#: Samples processed per chunk: bounds the memory of one call (about 200 MB per million
+#: samples for a three-section robot) and sets the granularity of progress reports.
+CHUNK = 200_000
+
+
+@dataclass(frozen=True)
+class WorkspaceResult:
+    """Tip points and statistics of one workspace computation.
+
+    Attributes
+    ----------
+    points : numpy.ndarray, shape (n_valid, 3)
+        Tip positions [m] of the valid samples.
+    stats : dict
+        JSON-ready statistics (see :func:`compute_workspace`), SI units.
+    hull_triangles : numpy.ndarray, shape (n_faces, 3, 3)
+        Corner points [m] of the convex hull's faces (empty when the points are flat).
+    """
+
+    points: np.ndarray
+    stats: Dict[str, object]
+    hull_triangles: np.ndarray
+
+
+def _check_ranges(lower, upper, n_cables: int):
+    lo = np.asarray(lower, dtype=float).reshape(-1)
+    hi = np.asarray(upper, dtype=float).reshape(-1)
+    if lo.size != n_cables or hi.size != n_cables:
+        raise ValueError(f'cable length ranges need {n_cables} lower and upper values, got '
+                         f'{lo.size} and {hi.size}')
+    for i, (a, b) in enumerate(zip(lo, hi)):
+        if not (np.isfinite(a) and np.isfinite(b) and 0 < a <= b):
+            raise ValueError(f'cable {i + 1} length range [{float(a)!r}, {float(b)!r}] m is not '
+                             'allowed: it '
+                             'must be finite with 0 < min <= max')
+    return lo, hi
+
+
+def sample_actuator_box(lower, upper, samples: int, seed: int,
+                        boundary_grid: int = 9) -> np.ndarray:
+    """Sample cable lengths: seeded uniform interior plus a grid on the box boundary.
+
+    Parameters
+    ----------
+    lower, upper : array-like, shape (n_cables,)
+        Range of each cable length [m].
+    samples : int
+        Uniform random samples of the interior, >= 1.
+    seed : int
+        Seed of numpy's default generator (PCG64).
+    boundary_grid : int
+        Grid points per edge on each face of the box, >= 2 (0 disables the boundary grid).
+        Only for up to 6 cables: the face count grows as ``2 n k^(n-1)``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (samples + n_boundary, n_cables)
+        Cable lengths [m].
+    """
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    if int(samples) != samples or samples < 1:
+        raise ValueError(f'samples = {samples!r} is not allowed: it must be an integer >= 1')
+    rng = np.random.default_rng(int(seed))
+    interior = lo + (hi - lo) * rng.random((int(samples), lo.size))
+    n = lo.size
+    if boundary_grid == 0 or n > 6:
+        return interior
+    if boundary_grid < 2:
+        raise ValueError(f'boundary_grid = {boundary_grid!r} is not allowed: 0 or >= 2')
+    axes = np.linspace(0.0, 1.0, int(boundary_grid))
+    grid = np.stack(np.meshgrid(*([axes] * (n - 1)), indexing='ij'), -1).reshape(-1, n - 1)
+    faces = []
+    for i in range(n):                   # fix coordinate i at its min or max
+        for edge in (0.0, 1.0):
+            face = np.insert(grid, i, edge, axis=1)
+            faces.append(face)
+    boundary = np.unique(np.concatenate(faces), axis=0)
+    return np.concatenate([interior, lo + (hi - lo) * boundary])
+
+
+def ellipsoid_of(points: np.ndarray) -> Dict[str, object]:
+    """Axis-aligned ellipsoid with semi-axes = half the extents of ``points`` (shape (n, 3))."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    semi = (hi - lo) / 2
+    return {
+        'definition': 'axis-aligned ellipsoid, semi-axes = half the extent of the tip points '
+                      'along x, y, z, centred on their bounding box; V = 4/3 pi a b c',
+        'center': ((lo + hi) / 2).tolist(),
+        'semi_axes': semi.tolist(),
+        'volume': float(4.0 / 3.0 * np.pi * np.prod(semi)),
+    }
+
+
+def convex_hull(points: np.ndarray) -> Tuple[float, np.ndarray]:
+    """Return the convex hull of ``points`` (shape (n, 3)): volume [m^3] and faces.
+
+    Returns
+    -------
+    volume : float
+        0 when the points are flat or fewer than 4.
+    triangles : numpy.ndarray, shape (n_faces, 3, 3)
+        Corner points of each face [m].
+    """
+    from scipy.spatial import ConvexHull, QhullError    # scipy is heavy: import when needed
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError):
+        return 0.0, np.empty((0, 3, 3))    # fewer than 4 points, or all in a plane
+    return float(hull.volume), points[hull.simplices]
+
+
+def voxel_volume(points: np.ndarray, voxel_size: float) -> Dict[str, object]:
+    """Occupied voxels of edge ``voxel_size`` [m] and their total volume [m^3]."""
+    if not (np.isfinite(voxel_size) and voxel_size > 0):
+        raise ValueError(f'voxel_size = {voxel_size!r} m is not allowed: it must be > 0')
+    cells = np.floor(points / voxel_size).astype(np.int64)
+    occupied = int(np.unique(cells, axis=0).shape[0]) if cells.size else 0
+    return {'voxel_size': float(voxel_size), 'occupied': occupied,
+            'volume': float(occupied * voxel_size ** 3)}
+
+
+def compute_workspace(model: RobotModel, lower, upper, *, samples: int = 200_000,
+                      seed: int = 0, voxel_size: float = 0.002, boundary_grid: int = 9,
+                      progress: Optional[Callable[[int, int], None]] = None,
+                      source: str = 'cable length ranges') -> WorkspaceResult:
+    """Sample the actuator box, run the model, and compute the workspace statistics.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The robot.
+    lower, upper : array-like, shape (n_cables,)
+        Allowed range of each cable length [m].
+    samples, seed, boundary_grid
+        See :func:`sample_actuator_box`.
+    voxel_size : float
+        Voxel edge for the occupancy estimate [m].
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each chunk of samples.
+    source : str
+        Where the ranges came from (reported in the statistics).
+
+    Returns
+    -------
+    WorkspaceResult
+        Tip points and statistics. Statistics keys: ``samples`` (requested, boundary, total,
+        valid, impossible), ``sampling`` (method, seed, source, ranges), ``reach``,
+        ``reach_point``, ``ellipsoid``, ``convex_hull``, ``voxels``, ``bounds``,
+        ``elapsed_s``; lengths in m, volumes in m^3.
+
+    Raises
+    ------
+    ValueError
+        For bad ranges, sample counts or voxel size, or when no sample is valid.
+    """
+    start = time.perf_counter()
+    lo, hi = _check_ranges(lower, upper, model.geometry.n_cables)
+    if not (np.isfinite(voxel_size) and voxel_size > 0):
+        raise ValueError(f'voxel_size = {voxel_size!r} m is not allowed: it must be > 0')
+    lengths = sample_actuator_box(lo, hi, samples, seed, boundary_grid)
+    total = lengths.shape[0]
+    tips = []
+    for begin in range(0, total, CHUNK):
+        config, valid = solve_lengths(lengths[begin:begin + CHUNK], model.geometry)
+        ends = section_transforms(config)[..., -1, :3, 3]
+        tips.append(ends[valid])
+        if progress is not None:
+            progress(min(begin + CHUNK, total), total)
+    points = np.concatenate(tips)
+    if points.shape[0] == 0:
+        raise ValueError(f'no sample in the cable length box [{lo.tolist()}, {hi.tolist()}] m '
+                         'is geometrically possible for this robot')
+    reach = np.linalg.norm(points, axis=1)
+    best = int(np.argmax(reach))
+    hull_volume, triangles = convex_hull(points)
+    stats = {
+        'samples': {'interior': int(samples), 'boundary': int(total - samples),
+                    'total': int(total), 'valid': int(points.shape[0]),
+                    'impossible': int(total - points.shape[0])},
+        'sampling': {
+            'method': 'uniform random interior + boundary grid of the cable length box',
+            'rng': 'numpy.random.default_rng (PCG64)', 'seed': int(seed),
+            'boundary_grid': int(boundary_grid), 'source': source,
+            'cable_length_min': lo.tolist(), 'cable_length_max': hi.tolist()},
+        'units': {'length': 'm', 'volume': 'm^3'},
+        'reach': float(reach[best]),
+        'reach_point': points[best].tolist(),
+        'ellipsoid': ellipsoid_of(points),
+        'convex_hull': {'volume': hull_volume, 'faces': int(triangles.shape[0])},
+        'voxels': voxel_volume(points, voxel_size),
+        'bounds': {'min': points.min(axis=0).tolist(), 'max': points.max(axis=0).tolist()},
+    }
+    stats['elapsed_s'] = time.perf_counter() - start
+    return WorkspaceResult(points, stats, triangles)

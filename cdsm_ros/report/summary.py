@@ -1,0 +1,218 @@
+"""Numbers of a trial: rates, gaps, motor tracking error, tip path, reach and holds.
+
+Definitions (all times are bag receive times):
+
+- rate [Hz]: ``(count - 1) / (last - first)``; gaps: intervals longer than 3x the median.
+- commanded motor angles: the last ``motor_commands`` or ``cable_length_commands`` message
+  (lengths turned into angles by the spool mapping) at or before each ``motor_states``
+  message; tracking error = measured - commanded [rad], per motor RMS and max |.|.
+- tip: ``tip_pose`` positions, or where that topic was not recorded, the model's tip from
+  ``cable_lengths``; path length = sum of the distances between consecutive tips [m];
+  reach = the largest distance of the tip from the base origin [m].
+- holds: intervals over which the commanded angles stay exactly constant for at least
+  ``min_hold`` seconds (up to the next different command or the end of the bag).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from cdsm_ros.report.bag import BagData
+from cdsm_ros.report.tables import Table
+from cdsm_ros.topics import BACKBONE, CABLE_LENGTH_COMMANDS, CABLE_LENGTHS, MOTOR_COMMANDS
+from cdsm_ros.topics import MOTOR_STATES, TIP_POSE
+from cdsm_ros.trials.limits import TrialLimits
+
+
+def _f(value) -> Optional[float]:
+    """JSON-safe float (None for NaN/inf/None)."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def topic_stats(table: Table) -> Dict[str, Any]:
+    """Count, rate, first/last time and gaps of one topic."""
+    t = table.columns['time']
+    out: Dict[str, Any] = {'type': table.msgtype, 'count': int(len(t)),
+                           'first_s': _f(t[0]) if len(t) else None,
+                           'last_s': _f(t[-1]) if len(t) else None,
+                           'rate_hz': None, 'median_period_s': None, 'max_gap_s': None,
+                           'gaps': 0}
+    if len(t) > 1:
+        dt = np.diff(t)
+        span = t[-1] - t[0]
+        median = float(np.median(dt))
+        out.update(rate_hz=_f((len(t) - 1) / span) if span > 0 else None,
+                   median_period_s=_f(median), max_gap_s=_f(dt.max()),
+                   gaps=int(np.sum(dt > 3 * median)) if median > 0 else 0)
+    return out
+
+
+@dataclass
+class Commands:
+    """Commanded motor angles over time: ``times`` (k,) [s], ``angles`` (k, n_motors) [rad]."""
+
+    times: np.ndarray
+    angles: np.ndarray
+    sources: List[str]
+
+    def at(self, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Command in force at each ``t`` (NaN before the first); also the valid mask."""
+        idx = np.searchsorted(self.times, t, side='right') - 1
+        ok = idx >= 0
+        out = np.full((len(t), self.angles.shape[1]), np.nan)
+        out[ok] = self.angles[idx[ok]]
+        return out, ok
+
+
+def commands(tables: Dict[str, Table], limits: TrialLimits) -> Optional[Commands]:
+    """Merge both command topics into commanded motor angles (wrong-size messages dropped)."""
+    n = limits.n_motors
+    parts, sources = [], []
+    for name, to_angles in ((MOTOR_COMMANDS, lambda v: v),
+                            (CABLE_LENGTH_COMMANDS, limits.spool.lengths_to_angles)):
+        table = tables.get(name)
+        if table is None or not len(table):
+            continue
+        data = table.matrix('', [f'data_{i}' for i in range(n)])
+        ok = np.all(np.isfinite(data), axis=1)
+        width = len(table.names_with('data_'))
+        if width != n:
+            continue
+        if np.any(ok):
+            parts.append((table.columns['time'][ok], to_angles(data[ok])))
+            sources.append(name)
+    if not parts:
+        return None
+    times = np.concatenate([p[0] for p in parts])
+    angles = np.concatenate([p[1] for p in parts])
+    order = np.argsort(times, kind='stable')
+    return Commands(times[order], angles[order], sources)
+
+
+def tracking(tables: Dict[str, Table], cmds: Optional[Commands],
+             limits: TrialLimits) -> Tuple[Optional[Dict[str, Any]], Optional[tuple]]:
+    """Tracking error summary and its series ``(times (k,), errors (k, n_motors))``."""
+    states = tables.get(MOTOR_STATES)
+    if cmds is None or states is None or not len(states):
+        return None, None
+    names = list(limits.spool.names)
+    measured = states.matrix('position.', names)
+    t = states.columns['time']
+    commanded, ok = cmds.at(t)
+    err = measured[ok] - commanded[ok]
+    if not len(err):
+        return None, None
+    per = {}
+    for i, name in enumerate(names):
+        e = err[:, i][np.isfinite(err[:, i])]
+        per[name] = {'samples': int(e.size), 'rms_rad': _f(np.sqrt(np.mean(e ** 2)))
+                     if e.size else None, 'max_abs_rad': _f(np.max(np.abs(e))) if e.size
+                     else None}
+    finite = err[np.isfinite(err)]
+    summary = {'commands_from': cmds.sources, 'samples': int(len(err)),
+               'rms_rad': _f(np.sqrt(np.mean(finite ** 2))) if finite.size else None,
+               'max_abs_rad': _f(np.max(np.abs(finite))) if finite.size else None,
+               'per_motor': per}
+    return summary, (t[ok], err)
+
+
+def tip_positions(tables: Dict[str, Table],
+                  limits: TrialLimits) -> Tuple[Optional[np.ndarray], Optional[np.ndarray], str]:
+    """Tip times (k,) [s] and positions (k, 3) [m], and where they came from."""
+    pose = tables.get(TIP_POSE)
+    if pose is not None and len(pose):
+        xyz = pose.matrix('position.', ['x', 'y', 'z'])
+        return pose.columns['time'], xyz, TIP_POSE
+    cables = tables.get(CABLE_LENGTHS)
+    if cables is not None and len(cables):
+        q = cables.matrix('position.', list(limits.model.cable_names))
+        ok = np.all(np.isfinite(q) & (q > 0), axis=1)
+        t, xyz = [], []
+        for ti, qi in zip(cables.columns['time'][ok], q[ok]):
+            try:
+                tip = limits.model.forward(qi, backbone=False).tip
+            except ValueError:
+                continue
+            t.append(ti)
+            xyz.append(tip[:3, 3])
+        if t:
+            return np.asarray(t), np.asarray(xyz), f'model tip from {CABLE_LENGTHS}'
+    return None, None, 'none'
+
+
+def tip_summary(tables: Dict[str, Table], limits: TrialLimits) -> Optional[Dict[str, Any]]:
+    """Path length, reach and bounds of the tip."""
+    _, xyz, source = tip_positions(tables, limits)
+    if xyz is None:
+        return None
+    steps = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+    dist = np.linalg.norm(xyz, axis=1)
+    return {'source': source, 'samples': int(len(xyz)),
+            'path_length_m': _f(np.sum(steps)), 'reach_max_m': _f(dist.max()),
+            'reach_min_m': _f(dist.min()), 'min_m': [_f(v) for v in xyz.min(axis=0)],
+            'max_m': [_f(v) for v in xyz.max(axis=0)]}
+
+
+def holds(cmds: Optional[Commands], end_time: float,
+          min_hold: float = 0.25) -> List[Tuple[float, float, np.ndarray]]:
+    """(begin [s], end [s], commanded angles (n_motors,)) of every hold."""
+    if cmds is None or not len(cmds.times):
+        return []
+    out = []
+    begin = 0
+    for i in range(1, len(cmds.times) + 1):
+        if i < len(cmds.times) and np.array_equal(cmds.angles[i], cmds.angles[begin]):
+            continue
+        t0 = cmds.times[begin]
+        t1 = cmds.times[i] if i < len(cmds.times) else end_time
+        if t1 - t0 >= min_hold:
+            out.append((float(t0), float(t1), cmds.angles[begin]))
+        begin = i
+    return out
+
+
+def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLimits):
+    """Backbone (m, 3) [m] and measured cable lengths at the end of each hold window.
+
+    The backbone is the last ``backbone`` message inside the window, or where that topic was
+    not recorded, the model's backbone from the last ``cable_lengths`` message in it.
+    Returns a list of dicts (``begin``, ``end``, ``lengths``, ``backbone``, ``source``).
+    """
+    path_topic = bag.find(BACKBONE)
+    cables = tables.get(CABLE_LENGTHS)
+    names = list(limits.model.cable_names)
+    out = []
+    for t0, t1, _ in windows:
+        entry: Dict[str, Any] = {'begin': t0, 'end': t1, 'lengths': None, 'backbone': None,
+                                 'source': None}
+        if cables is not None and len(cables):
+            t = cables.columns['time']
+            inside = np.flatnonzero((t >= t0) & (t <= t1))
+            if inside.size:
+                q = cables.matrix('position.', names)[inside[-1]]
+                if np.all(np.isfinite(q)):
+                    entry['lengths'] = q
+        if path_topic is not None and path_topic.times:
+            t = (np.asarray(path_topic.times) - bag.start_ns) * 1e-9
+            inside = np.flatnonzero((t >= t0) & (t <= t1))
+            if inside.size:
+                msg = path_topic.messages[inside[-1]]
+                entry['backbone'] = np.array([[p.pose.position.x, p.pose.position.y,
+                                               p.pose.position.z] for p in msg.poses])
+                entry['source'] = BACKBONE
+        if entry['backbone'] is None and entry['lengths'] is not None:
+            try:
+                bb = limits.model.forward(entry['lengths']).backbone
+                entry['backbone'] = bb[:, :3, 3]
+                entry['source'] = f'model from {CABLE_LENGTHS}'
+            except ValueError:
+                pass
+        out.append(entry)
+    return out

@@ -1,0 +1,144 @@
+"""Messages -> numeric tables (one row per message), and the per-topic CSV files.
+
+Every table has ``bag_time_ns`` (receive time), ``time`` [s from the bag's first message]
+and, for messages with a header, ``stamp`` [s since the epoch]; then per type:
+
+- sensor_msgs/JointState: ``position.<name>``, ``velocity.<name>``, ``effort.<name>`` (the
+  union of names over the topic; a name missing from a message is empty/NaN);
+- std_msgs/Float64MultiArray: ``data_0`` ...;
+- geometry_msgs/PoseStamped: ``position.x/y/z`` [m], ``orientation.x/y/z/w``;
+- nav_msgs/Path: ``poses`` (count) and the last pose's ``end.x/y/z`` [m];
+- everything else: a count of its main sequence where there is one (``status``, ``markers``,
+  points for PointCloud2).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Any, Dict, List
+
+import numpy as np
+
+from cdsm_ros.report.bag import header_stamp, TopicMessages
+
+
+@dataclass
+class Table:
+    """Columns of equal length (numpy float arrays; ``bag_time_ns`` is int64)."""
+
+    topic: str
+    msgtype: str
+    columns: Dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.columns['bag_time_ns'])
+
+    def names_with(self, prefix: str) -> List[str]:
+        """Column suffixes after ``prefix`` (e.g. the joint names of ``'position.'``)."""
+        return [c[len(prefix):] for c in self.columns if c.startswith(prefix)]
+
+    def matrix(self, prefix: str, names: List[str]) -> np.ndarray:
+        """Stack ``prefix + name`` columns, shape (rows, len(names)); NaN where absent."""
+        n = len(self)
+        return np.stack([self.columns.get(prefix + k, np.full(n, np.nan)) for k in names],
+                        axis=-1) if names else np.zeros((n, 0))
+
+
+def _joint_rows(msgs: List[Any]) -> Dict[str, List[float]]:
+    names: List[str] = []
+    for m in msgs:
+        names.extend(n for n in m.name if n not in names)
+    cols: Dict[str, List[float]] = {}
+    for field in ('position', 'velocity', 'effort'):
+        if not any(len(getattr(m, field)) for m in msgs):
+            continue
+        for name in names:
+            col = []
+            for m in msgs:
+                values = dict(zip(m.name, getattr(m, field)))
+                col.append(float(values.get(name, math.nan)))
+            cols[f'{field}.{name}'] = col
+    return cols
+
+
+def _array_rows(msgs: List[Any]) -> Dict[str, List[float]]:
+    width = max((len(m.data) for m in msgs), default=0)
+    return {f'data_{i}': [float(m.data[i]) if i < len(m.data) else math.nan for m in msgs]
+            for i in range(width)}
+
+
+def _pose_rows(msgs: List[Any]) -> Dict[str, List[float]]:
+    cols = {}
+    for part, axes in (('position', 'xyz'), ('orientation', 'xyzw')):
+        for a in axes:
+            cols[f'{part}.{a}'] = [float(getattr(getattr(m.pose, part), a)) for m in msgs]
+    return cols
+
+
+def _path_rows(msgs: List[Any]) -> Dict[str, List[float]]:
+    cols = {'poses': [float(len(m.poses)) for m in msgs]}
+    for a in 'xyz':
+        cols[f'end.{a}'] = [float(getattr(m.poses[-1].pose.position, a)) if m.poses
+                            else math.nan for m in msgs]
+    return cols
+
+
+def _count_rows(msgs: List[Any]) -> Dict[str, List[float]]:
+    for field in ('status', 'markers', 'poses'):
+        if msgs and hasattr(msgs[0], field):
+            return {field: [float(len(getattr(m, field))) for m in msgs]}
+    if msgs and hasattr(msgs[0], 'width') and hasattr(msgs[0], 'height'):
+        return {'points': [float(m.width * m.height) for m in msgs]}
+    return {}
+
+
+_ROWS = {
+    'sensor_msgs/msg/JointState': _joint_rows,
+    'std_msgs/msg/Float64MultiArray': _array_rows,
+    'geometry_msgs/msg/PoseStamped': _pose_rows,
+    'nav_msgs/msg/Path': _path_rows,
+}
+
+
+def make_table(entry: TopicMessages, start_ns: int) -> Table:
+    """Turn one topic's messages into a :class:`Table`."""
+    msgs = entry.messages
+    times = np.asarray(entry.times, dtype=np.int64)
+    cols: Dict[str, np.ndarray] = {'bag_time_ns': times,
+                                   'time': (times - start_ns) * 1e-9}
+    stamps = [header_stamp(m) for m in msgs]
+    if msgs and all(s is not None for s in stamps):
+        cols['stamp'] = np.asarray(stamps, dtype=np.int64) * 1e-9
+    for name, values in _ROWS.get(entry.msgtype, _count_rows)(msgs).items():
+        cols[name] = np.asarray(values, dtype=float)
+    return Table(entry.topic, entry.msgtype, cols)
+
+
+def csv_name(topic: str) -> str:
+    """File name of a topic's CSV: ``/workspace/points`` -> ``workspace__points.csv``."""
+    return topic.strip('/').replace('/', '__') + '.csv'
+
+
+def write_csv(table: Table, directory: Path) -> Path:
+    """Write one row per message; NaN is written as an empty cell."""
+    path = Path(directory) / csv_name(table.topic)
+    names = list(table.columns)
+    with path.open('w', newline='', encoding='utf-8') as f:
+        writer = csv.writer(f)
+        writer.writerow(names)
+        cols = [table.columns[n] for n in names]
+        for i in range(len(table)):
+            row = []
+            for name, col in zip(names, cols):
+                v = col[i]
+                if name == 'bag_time_ns':
+                    row.append(int(v))
+                elif isinstance(v, float) and math.isnan(v):
+                    row.append('')
+                else:
+                    row.append(repr(float(v)))
+            writer.writerow(row)
+    return path

@@ -1,0 +1,125 @@
+"""bringup: the whole suite in one process on a multi-threaded executor.
+
+Nodes (each with its own name, all reading the same params file):
+
+- ``motor_sim_node``: the simulated drives, when ``actuation.interface`` is ``virtual`` and
+  ``actuation.simulate`` is true (python-can's virtual bus is in-process only, so the
+  drives must live in this process);
+- ``actuator_node``: motors on CAN (talking to the simulator through the virtual bus, the
+  same frames as on ``can0``);
+- ``kinematics_node``: cable lengths -> tip pose, backbone, configuration, markers;
+- ``workspace_node``: ``~/compute`` workspace statistics.
+
+Run it with ``ros2 run cdsm_ros bringup --ros-args --params-file config/cdsm.yaml``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict, List, Mapping, Optional
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
+from cdsm_ros.ros.actuator_node import ActuatorNode
+from cdsm_ros.ros.kinematics_node import KinematicsNode
+from cdsm_ros.ros.motor_sim_node import MotorSimNode
+from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor
+from cdsm_ros.ros.workspace_node import WorkspaceNode
+
+NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node')
+
+
+def _as_overrides(params: Mapping[str, Any]) -> List[Parameter]:
+    return [Parameter(name, value=value) for name, value in params.items()]
+
+
+def resolved(name: str, overrides: Mapping[str, Any], context: Optional[Context]) -> Any:
+    """Return the value the nodes will get for an ``actuation.*`` parameter.
+
+    Overrides win, then the params files of the context's ``--ros-args`` (read through a
+    short-lived node, the one way rclpy exposes them), then the default.
+    """
+    kwargs = {'context': context} if context is not None else {}
+    probe = Node('bringup_probe', parameter_overrides=_as_overrides(overrides),
+                 automatically_declare_parameters_from_overrides=True,
+                 start_parameter_services=False, **kwargs)
+    try:
+        if probe.has_parameter(name):
+            return probe.get_parameter(name).value
+        return ACTUATION_DEFAULTS[name.split('.', 1)[1]]
+    finally:
+        probe.destroy_node()
+
+
+def create_nodes(params: Optional[Mapping[str, Any]] = None,
+                 context: Optional[Context] = None) -> List[Node]:
+    """Create the suite's nodes in ``context`` (simulator first, so the drives answer).
+
+    Parameters
+    ----------
+    params : mapping, optional
+        Flat overrides (``{'actuation.channel': 'x', ...}``) applied to every node on top of
+        the params file given with ``--ros-args --params-file`` and the defaults.
+    context : rclpy.context.Context, optional
+        Default: the global context.
+
+    Returns
+    -------
+    list of rclpy.node.Node
+        In creation order; destroy them in reverse (:func:`destroy_nodes`).
+    """
+    overrides: Dict[str, Any] = dict(params or {})
+    kwargs = {'context': context} if context is not None else {}
+    simulate = resolved('actuation.simulate', overrides, context) and \
+        resolved('actuation.interface', overrides, context) == 'virtual'
+    nodes: List[Node] = []
+    try:
+        if simulate:
+            nodes.append(MotorSimNode('motor_sim_node', parameter_overrides=_as_overrides(
+                overrides), **kwargs))
+            # The actuator talks to the simulator node over the bus instead of owning one.
+            overrides['actuation.simulate'] = False
+        nodes.append(ActuatorNode('actuator_node', parameter_overrides=_as_overrides(
+            overrides), **kwargs))
+        nodes.append(KinematicsNode(parameter_overrides=_as_overrides(overrides), **kwargs))
+        nodes.append(WorkspaceNode(parameter_overrides=_as_overrides(overrides), **kwargs))
+    except BaseException:
+        destroy_nodes(nodes)
+        raise
+    return nodes
+
+
+def destroy_nodes(nodes: List[Node]) -> None:
+    """Destroy nodes in reverse order: the actuator (motors idle) before the simulator."""
+    for node in reversed(nodes):
+        node.destroy_node()
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the suite until Ctrl-C (``ros2 run cdsm_ros bringup``)."""
+    rclpy.init(args=args)
+    nodes: List[Node] = []
+    executor = DrainingMultiThreadedExecutor()
+    try:
+        nodes = create_nodes()
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, RuntimeError, OSError) as exc:
+        rclpy.logging.get_logger('bringup').fatal(str(exc))
+        return 1
+    finally:
+        executor.shutdown()
+        destroy_nodes(nodes)
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

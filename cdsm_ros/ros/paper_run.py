@@ -1,0 +1,141 @@
+"""The main job: the paper's Table 1 played through the motors of the running suite.
+
+For each of the paper's four cable sets: cable lengths -> ``cable_length_commands`` ->
+actuator node (spool mapping -> motor angles -> CAN) -> drives (simulated or real) ->
+measured encoder positions -> ``cable_lengths`` -> kinematics node -> ``tip_pose``. A set is
+measured once the measured cable lengths have settled on the command; the tip pose reported
+is the first one computed from a settled ``cable_lengths`` message, matched by stamp (the
+kinematics node keeps the input's stamp), and it is reported with those very lengths.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable, Dict, List
+
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from cdsm_ros import topics
+from cdsm_ros.kinematics.paper import PAPER_MEAN_ERROR_MM, PAPER_TABLE_1
+
+SETTLE_TOLERANCE = 1e-6   # m: measured within 1 um of the command ...
+SETTLE_SPEED = 1e-5       # m/s: ... and at rest
+HISTORY = 500             # messages kept per topic (5 s of cable_lengths at 100 Hz)
+
+
+def _stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class PaperTableRunner(Node):
+    """Command cable sets and collect the measured lengths and tip poses."""
+
+    def __init__(self, cable_names: List[str], **kwargs) -> None:
+        super().__init__('paper_table_runner', **kwargs)
+        self._names = list(cable_names)
+        self._cond = threading.Condition()
+        self._lengths: Dict[int, JointState] = {}      # recent inputs by stamp [ns]
+        self._tips: Dict[int, PoseStamped] = {}        # recent tip poses by stamp [ns]
+        self._pub = self.create_publisher(Float64MultiArray, topics.CABLE_LENGTH_COMMANDS, 10)
+        # Reentrant (the state is guarded by the condition): in one mutually exclusive group
+        # the 100 Hz cable_lengths, created first, would always win and starve tip_pose.
+        group = ReentrantCallbackGroup()
+        self.create_subscription(JointState, topics.CABLE_LENGTHS, self._on_lengths, 10,
+                                 callback_group=group)
+        self.create_subscription(PoseStamped, topics.TIP_POSE, self._on_tip, 10,
+                                 callback_group=group)
+
+    def _store(self, table: Dict[int, object], msg) -> None:
+        with self._cond:
+            table[_stamp_ns(msg.header.stamp)] = msg
+            if len(table) > HISTORY:
+                table.pop(min(table))
+            self._cond.notify_all()
+
+    def _on_lengths(self, msg: JointState) -> None:
+        self._store(self._lengths, msg)
+
+    def _on_tip(self, msg: PoseStamped) -> None:
+        self._store(self._tips, msg)
+
+    def _wait(self, predicate: Callable[[], object], deadline: float, what: str):
+        with self._cond:
+            while True:
+                value = predicate()
+                if value:
+                    return value
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f'timed out waiting for {what}')
+                self._cond.wait(min(left, 0.1))
+
+    def measure(self, lengths_m: np.ndarray, timeout: float = 15.0) -> Dict[str, object]:
+        """Command one cable set and return the settled measurement.
+
+        Returns
+        -------
+        dict
+            ``measured`` cable lengths [m], ``tip`` position [m], ``stamp_ns`` of the input.
+        """
+        deadline = time.monotonic() + timeout
+        self._wait(lambda: self._pub.get_subscription_count() > 0, deadline,
+                   'the actuator node to subscribe to cable_length_commands')
+        self._pub.publish(Float64MultiArray(data=[float(v) for v in lengths_m]))
+
+        def is_settled(msg: JointState) -> bool:
+            pos, vel = np.array(msg.position), np.array(msg.velocity)
+            return list(msg.name) == self._names and pos.shape == lengths_m.shape and \
+                np.max(np.abs(pos - lengths_m)) <= SETTLE_TOLERANCE and \
+                (vel.size == 0 or np.max(np.abs(vel)) <= SETTLE_SPEED)
+
+        def settled_since():
+            latest = max(self._lengths, default=None)
+            return latest if latest is not None and is_settled(self._lengths[latest]) else None
+        since = self._wait(settled_since, deadline,
+                           f'the measured cable lengths to settle on {lengths_m.tolist()} m')
+
+        def settled_tip():
+            for stamp in sorted(t for t in self._tips if t >= since):
+                msg = self._lengths.get(stamp)
+                if msg is not None and is_settled(msg):
+                    return stamp
+            return None
+        stamp = self._wait(settled_tip, deadline,
+                           'a tip pose computed from the settled cable lengths')
+        p = self._tips[stamp].pose.position
+        return {'measured': list(self._lengths[stamp].position), 'tip': [p.x, p.y, p.z],
+                'stamp_ns': stamp}
+
+
+def play_table(runner: PaperTableRunner, emit: Callable[[str], None],
+               timeout: float = 15.0) -> List[Dict[str, object]]:
+    """Play the four cable sets, emitting one formatted line per set; return the rows."""
+    emit('Paper Table 1 through the motors: cable lengths -> motor angles -> CAN -> drives '
+         '-> measured lengths -> PCC model')
+    emit(f'{"set":>3}  {"commanded [mm]":>20}  {"measured [mm]":>20}  '
+         f'{"tip x, y, z [mm]":>26}  {"dist [mm]":>9}  {"paper [mm]":>10}')
+    rows = []
+    for i, (cables_mm, paper_error) in enumerate(PAPER_TABLE_1):
+        got = runner.measure(np.array(cables_mm) * 1e-3, timeout)
+        measured = np.array(got['measured'])
+        tip = np.array(got['tip'])
+        # Straight-backbone point (0, 0, l) with l the mean of the measured lengths (eq. 4).
+        distance = float(np.linalg.norm(tip - [0.0, 0.0, measured.mean()]))
+        row = {'cables_mm': list(cables_mm), 'measured_mm': (measured * 1e3).tolist(),
+               'tip_mm': (tip * 1e3).tolist(), 'distance_mm': distance * 1e3,
+               'paper_error_mm': paper_error}
+        rows.append(row)
+        emit(f'{i + 1:>3}  {" ".join(f"{v:6.2f}" for v in cables_mm):>20}  '
+             f'{" ".join(f"{v:6.2f}" for v in row["measured_mm"]):>20}  '
+             f'{", ".join(f"{v:7.2f}" for v in row["tip_mm"]):>26}  '
+             f'{row["distance_mm"]:9.2f}  {paper_error:10.2f}')
+    mean = float(np.mean([r['distance_mm'] for r in rows]))
+    emit(f'mean distance from the straight pose: {mean:.2f} mm (paper: '
+         f'{PAPER_MEAN_ERROR_MM:.2f} mm "average error")')
+    return rows

@@ -1,0 +1,484 @@
+"""Trial files: a YAML list of targets, each with a ramp and a hold, checked before a run.
+
+File schema (``config/trials/*.yaml``)
+--------------------------------------
+::
+
+    name: circle                # optional, default: the file name without .yaml
+    description: ...            # optional
+    length_unit: m              # m | mm, unit of every length in the file (default m)
+    angle_unit: rad             # rad | deg, unit of every angle in the file (default rad)
+    ramp_time: 1.0              # s, default ramp of each step (linear from the last target)
+    hold_time: 1.0              # s, default hold of each step (target kept constant)
+    repeat: 1                   # play the whole step list this many times (>= 1)
+    steps:                      # at least one; each has exactly one target key:
+      - motor_angles: [a1, a2, a3]        # one per motor, published on motor_commands
+      - cable_lengths: [L1, L2, L3]       # one per cable, on cable_length_commands
+      - bend:                             # a PCC configuration -> cable lengths
+          bend_angle: 0.3                 #   theta per section (a scalar: every section)
+          bending_plane: 0.0              #   phi per section
+          arc_length: 0.085               #   l per section (default: the rest arc length)
+      - bending_sweep:                    # theta from..to in one bending plane
+          bend_angle: [0.0, max]          #   'max': the largest the limits allow
+          bending_plane: 0.0
+          points: 10                      #   >= 2 targets, both ends included
+          section: 1                      #   which section bends (the others stay straight)
+      - circle:                           # constant theta, phi from..to
+          bend_angle: 0.5                 #   or 'max' (largest allowed in every plane)
+          bending_plane: [0.0, 6.283185307179586]
+          points: 24                      #   >= 2, both ends included
+      - random:                           # uniform motor angles inside the limits
+          count: 10
+          seed: 0
+          fraction: 1.0                   #   of the angle range, around its middle (0, 1]
+      # every step may also set ramp_time, hold_time (s) and repeat (>= 1)
+
+Tip-position targets (``tip: [x, y, z]``) need inverse kinematics, which the model does not
+have yet: such a step is refused with that reason. The bend targets above are the model's
+exact actuator-space inverse (:func:`~cdsm_ros.kinematics.cables.lengths_from_configuration`).
+
+Every target is checked against the robot (:class:`~cdsm_ros.trials.limits.TrialLimits`):
+motor angle limits, the spool's cable length range and the PCC model's validity. A refusal is
+a :class:`TrialError` naming the file, the step (1-based, as in the file), the field, the value
+and what is allowed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
+
+import numpy as np
+import yaml
+
+from cdsm_ros.trials.limits import TrialLimits
+
+MOTOR_ANGLES = 'motor_angles'
+CABLE_LENGTHS = 'cable_lengths'
+#: Target keys of a step, in the order the docs list them.
+TARGET_KEYS = (MOTOR_ANGLES, CABLE_LENGTHS, 'bend', 'bending_sweep', 'circle', 'random', 'tip')
+STEP_KEYS = set(TARGET_KEYS) | {'ramp_time', 'hold_time', 'repeat'}
+TOP_KEYS = {'name', 'description', 'length_unit', 'angle_unit', 'ramp_time', 'hold_time',
+            'repeat', 'steps'}
+LENGTH_UNITS = {'m': 1.0, 'mm': 1e-3}
+ANGLE_UNITS = {'rad': 1.0, 'deg': math.pi / 180.0}
+#: A trial longer than this many explicit steps is refused (a typo in ``points``).
+MAX_STEPS = 100000
+
+
+class TrialError(ValueError):
+    """A trial file that cannot be played; the message names the step, field and value."""
+
+
+@dataclass(frozen=True, eq=False)
+class Step:
+    """One explicit target of a trial.
+
+    Attributes
+    ----------
+    index : int
+        1-based position of the step in the file's ``steps`` list it came from.
+    label : str
+        ``'step 3'`` or ``'step 3 (circle point 5/24)'``, for messages and progress.
+    kind : str
+        ``'motor_angles'`` (published on motor_commands) or ``'cable_lengths'``
+        (cable_length_commands).
+    angles : numpy.ndarray, shape (n_motors,)
+        Target motor angles [rad].
+    lengths : numpy.ndarray, shape (n_motors,)
+        Target cable lengths [m] (the spool mapping of ``angles``).
+    ramp_time, hold_time : float
+        Seconds of the linear ramp from the previous target, then of the hold.
+    """
+
+    index: int
+    label: str
+    kind: str
+    angles: np.ndarray
+    lengths: np.ndarray
+    ramp_time: float
+    hold_time: float
+
+    @property
+    def values(self) -> np.ndarray:
+        """Target in the unit of its topic: angles [rad] or lengths [m], (n_motors,)."""
+        return self.angles if self.kind == MOTOR_ANGLES else self.lengths
+
+
+@dataclass(frozen=True, eq=False)
+class Trial:
+    """A validated trial: explicit steps in play order.
+
+    Attributes
+    ----------
+    name, description : str
+    steps : tuple of Step
+    source : str
+        Where it came from (file path or ``'<dict>'``).
+    """
+
+    name: str
+    description: str
+    steps: Tuple[Step, ...]
+    source: str = '<dict>'
+
+    @property
+    def duration(self) -> float:
+        """Total of every ramp and hold [s]."""
+        return float(sum(s.ramp_time + s.hold_time for s in self.steps))
+
+
+class _Where:
+    """Builds refusal messages: '<file>: step 3 (circle): field 'points' = 1: allowed ...'."""
+
+    def __init__(self, source: str, step: Optional[int] = None, key: str = ''):
+        self.source, self.step, self.key = source, step, key
+
+    def fail(self, field: str, value: Any, allowed: str) -> TrialError:
+        where = f'{self.source}: '
+        if self.step is not None:
+            where += f'step {self.step}' + (f' ({self.key})' if self.key else '') + ': '
+        return TrialError(f'{where}field {field!r} = {value!r} is not allowed: {allowed}')
+
+
+def _number(where: _Where, field: str, value: Any, minimum: Optional[float] = None,
+            strict: bool = False, unit: str = '') -> float:
+    rule = '' if minimum is None else f' {">" if strict else ">="} {minimum:g}{unit}'
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value):
+        raise where.fail(field, value, f'a finite number{rule}')
+    if minimum is not None and (value < minimum or (strict and value == minimum)):
+        raise where.fail(field, value, f'a finite number{rule}')
+    return float(value)
+
+
+def _count(where: _Where, field: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise where.fail(field, value, f'an integer >= {minimum}')
+    return int(value)
+
+
+def _vector(where: _Where, field: str, value: Any, n: int, unit: str) -> np.ndarray:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise where.fail(field, value, f'a list of {n} numbers [{unit}]')
+    return np.array([_number(where, f'{field}[{i}]', v) for i, v in enumerate(value)])
+
+
+def _per_section(where: _Where, field: str, value: Any, n: int, scale: float,
+                 unit: str) -> np.ndarray:
+    if isinstance(value, (list, tuple)):
+        return _vector(where, field, value, n, unit) * scale
+    return np.full(n, _number(where, field, value)) * scale
+
+
+def _range_or_max(where: _Where, field: str, value: Any, scale: float, unit: str,
+                  pair: bool, allow_max: bool) -> Tuple[Any, ...]:
+    """Parse ``x``/``max`` (pair=False) or ``[from, to]`` with ``to`` possibly ``max``."""
+    items = value if pair else [value]
+    if pair and (not isinstance(value, (list, tuple)) or len(value) != 2):
+        raise where.fail(field, value, f'[from, to] in {unit}'
+                         + (" (to may be 'max')" if allow_max else ''))
+    out = []
+    for i, item in enumerate(items):
+        if item == 'max' and allow_max and i == len(items) - 1:
+            out.append('max')
+        else:
+            sub = f'{field}[{i}]' if pair else field
+            out.append(_number(where, sub, item) * scale)
+    return tuple(out)
+
+
+class _Parser:
+    def __init__(self, data: Mapping[str, Any], limits: TrialLimits, source: str):
+        self.data, self.limits, self.source = data, limits, source
+        top = _Where(source)
+        unknown = sorted(set(data) - TOP_KEYS, key=str)
+        if unknown:
+            raise top.fail(unknown[0], data[unknown[0]],
+                           f'not a trial key; known keys: {sorted(TOP_KEYS)}')
+        lu, au = data.get('length_unit', 'm'), data.get('angle_unit', 'rad')
+        if lu not in LENGTH_UNITS:
+            raise top.fail('length_unit', lu, f'one of {sorted(LENGTH_UNITS)}')
+        if au not in ANGLE_UNITS:
+            raise top.fail('angle_unit', au, f'one of {sorted(ANGLE_UNITS)}')
+        self.lu, self.au = LENGTH_UNITS[lu], ANGLE_UNITS[au]
+        self.lu_name, self.au_name = lu, au
+        self.ramp = _number(top, 'ramp_time', data.get('ramp_time', 1.0), 0.0, unit=' s')
+        self.hold = _number(top, 'hold_time', data.get('hold_time', 1.0), 0.0, unit=' s')
+        self.repeat = _count(top, 'repeat', data.get('repeat', 1), 1)
+        steps = data.get('steps')
+        if not isinstance(steps, list) or not steps:
+            raise top.fail('steps', steps, 'a non-empty list of steps')
+        self.steps = steps
+
+    def parse(self) -> List[Step]:
+        once: List[Step] = []
+        for i, raw in enumerate(self.steps, start=1):
+            once.extend(self._step(i, raw))
+            if len(once) * self.repeat > MAX_STEPS:
+                raise _Where(self.source, i).fail(
+                    'steps', f'{len(once) * self.repeat} explicit steps',
+                    f'at most {MAX_STEPS} in one trial')
+        return once * self.repeat
+
+    def _step(self, i: int, raw: Any) -> List[Step]:
+        where = _Where(self.source, i)
+        if not isinstance(raw, dict):
+            raise where.fail('step', raw, f'a mapping with one of {list(TARGET_KEYS)}')
+        unknown = sorted(set(raw) - STEP_KEYS, key=str)
+        if unknown:
+            raise where.fail(unknown[0], raw[unknown[0]],
+                             f'not a step key; known keys: {sorted(STEP_KEYS)}')
+        keys = [k for k in TARGET_KEYS if k in raw]
+        if len(keys) != 1:
+            raise where.fail('step', raw, f'exactly one target key of {list(TARGET_KEYS)}, '
+                             f'got {keys}')
+        key = keys[0]
+        where = _Where(self.source, i, key)
+        ramp = _number(where, 'ramp_time', raw.get('ramp_time', self.ramp), 0.0, unit=' s')
+        hold = _number(where, 'hold_time', raw.get('hold_time', self.hold), 0.0, unit=' s')
+        if ramp + hold == 0:
+            raise where.fail('hold_time', hold, 'ramp_time + hold_time must be > 0 s')
+        repeat = _count(where, 'repeat', raw.get('repeat', 1), 1)
+        # [(kind, values in SI, generated-by or None, value shown in refusals)]
+        targets = getattr(self, '_' + key)(where, raw[key])
+        steps = []
+        for n, (kind, values, note, shown) in enumerate(targets, start=1):
+            label = f'step {i}' + (f' ({key} point {n}/{len(targets)})'
+                                   if len(targets) > 1 else '')
+            angles, lengths = self._check(where, kind, values, note, shown, label)
+            steps.append(Step(i, label, kind, angles, lengths, ramp, hold))
+        return steps * repeat
+
+    # --- target kinds: each returns [(kind, values in SI, description for messages)] -------
+
+    def _motor_angles(self, where: _Where, value: Any):
+        v = _vector(where, MOTOR_ANGLES, value, self.limits.n_motors, self.au_name) * self.au
+        return [(MOTOR_ANGLES, v, None, value)]
+
+    def _cable_lengths(self, where: _Where, value: Any):
+        v = _vector(where, CABLE_LENGTHS, value, self.limits.n_motors, self.lu_name) * self.lu
+        return [(CABLE_LENGTHS, v, None, value)]
+
+    def _tip(self, where: _Where, value: Any):
+        raise where.fail('tip', value, 'tip-position targets need inverse kinematics, which '
+                         'this version does not have; use bend, cable_lengths or motor_angles')
+
+    def _mapping(self, where: _Where, key: str, value: Any, allowed: set) -> Dict[str, Any]:
+        if not isinstance(value, dict):
+            raise where.fail(key, value, f'a mapping with keys {sorted(allowed)}')
+        unknown = sorted(set(value) - allowed, key=str)
+        if unknown:
+            raise where.fail(f'{key}.{unknown[0]}', value[unknown[0]],
+                             f'not a key of {key}; known keys: {sorted(allowed)}')
+        return value
+
+    def _arc(self, where: _Where, key: str, spec: Mapping[str, Any]) -> np.ndarray:
+        n = self.limits.model.geometry.n_sections
+        if 'arc_length' not in spec:
+            return self.limits.rest_arc_lengths()
+        arc = _per_section(where, f'{key}.arc_length', spec['arc_length'], n, self.lu,
+                           self.lu_name)
+        for k, a in enumerate(arc):
+            if a <= 0:
+                raise where.fail(f'{key}.arc_length', spec['arc_length'],
+                                 f'every section > 0 {self.lu_name} (section {k + 1})')
+        return arc
+
+    def _section(self, where: _Where, key: str, spec: Mapping[str, Any]) -> int:
+        n = self.limits.model.geometry.n_sections
+        k = spec.get('section', 1)
+        if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= n:
+            raise where.fail(f'{key}.section', k, f'an integer in 1..{n}')
+        return k - 1
+
+    def _bend_target(self, where: _Where, key: str, theta, phi, arc, note: str):
+        try:
+            q = self.limits.bend_lengths(theta, phi, arc)
+        except ValueError as exc:
+            raise where.fail(key, note, f'the model cannot invert it: {exc}') from None
+        return (CABLE_LENGTHS, q, note, note)
+
+    def _bend(self, where: _Where, value: Any):
+        spec = self._mapping(where, 'bend', value, {'bend_angle', 'bending_plane', 'arc_length'})
+        n = self.limits.model.geometry.n_sections
+        for field in ('bend_angle', 'bending_plane'):
+            if field not in spec:
+                raise where.fail(f'bend.{field}', None, 'required (angle per section or one '
+                                 f'for all, in {self.au_name})')
+        theta = _per_section(where, 'bend.bend_angle', spec['bend_angle'], n, self.au,
+                             self.au_name)
+        if np.any(theta < 0):
+            raise where.fail('bend.bend_angle', spec['bend_angle'], f'>= 0 {self.au_name}')
+        phi = _per_section(where, 'bend.bending_plane', spec['bending_plane'], n, self.au,
+                           self.au_name)
+        arc = self._arc(where, 'bend', spec)
+        return [self._bend_target(where, 'bend', theta, phi, arc, f'bend {dict(spec)}')]
+
+    def _one_section(self, k: int, n: int, theta: float, phi: float):
+        t, p = np.zeros(n), np.zeros(n)
+        t[k], p[k] = theta, phi
+        return t, p
+
+    def _max(self, where: _Where, field: str, value: Any, planes, arc, k: int) -> float:
+        try:
+            return min(self.limits.max_bend_angle(p, arc, k) for p in planes)
+        except ValueError as exc:
+            raise where.fail(field, value, str(exc)) from None
+
+    def _bending_sweep(self, where: _Where, value: Any):
+        key = 'bending_sweep'
+        spec = self._mapping(where, key, value, {'bend_angle', 'bending_plane', 'points',
+                                                 'arc_length', 'section'})
+        n = self.limits.model.geometry.n_sections
+        k = self._section(where, key, spec)
+        arc = self._arc(where, key, spec)
+        phi = _number(where, f'{key}.bending_plane', spec.get('bending_plane', 0.0)) * self.au
+        lo, hi = _range_or_max(where, f'{key}.bend_angle', spec.get('bend_angle', [0, 'max']),
+                               self.au, self.au_name, pair=True, allow_max=True)
+        if hi == 'max':
+            hi = self._max(where, f'{key}.bend_angle', spec.get('bend_angle'), [phi], arc, k)
+        for field_value in (lo, hi):
+            if field_value < 0:
+                raise where.fail(f'{key}.bend_angle', spec.get('bend_angle'),
+                                 f'[from, to] with both >= 0 {self.au_name}')
+        points = _count(where, f'{key}.points', spec.get('points', 10), 2)
+        out = []
+        for theta in np.linspace(lo, hi, points):
+            t, p = self._one_section(k, n, theta, phi)
+            out.append(self._bend_target(where, key, t, p, arc,
+                                         f'bend angle {theta:.6g} rad, plane {phi:.6g} rad'))
+        return out
+
+    def _circle(self, where: _Where, value: Any):
+        key = 'circle'
+        spec = self._mapping(where, key, value, {'bend_angle', 'bending_plane', 'points',
+                                                 'arc_length', 'section'})
+        n = self.limits.model.geometry.n_sections
+        k = self._section(where, key, spec)
+        arc = self._arc(where, key, spec)
+        p0, p1 = _range_or_max(where, f'{key}.bending_plane',
+                               spec.get('bending_plane', [0.0, 2 * math.pi / self.au]),
+                               self.au, self.au_name, pair=True, allow_max=False)
+        points = _count(where, f'{key}.points', spec.get('points', 24), 2)
+        planes = np.linspace(p0, p1, points)
+        if 'bend_angle' not in spec:
+            raise where.fail(f'{key}.bend_angle', None, 'required: a number in '
+                             f"{self.au_name} or 'max'")
+        (theta,) = _range_or_max(where, f'{key}.bend_angle', spec['bend_angle'], self.au,
+                                 self.au_name, pair=False, allow_max=True)
+        if theta == 'max':
+            theta = self._max(where, f'{key}.bend_angle', 'max', planes, arc, k)
+        if theta < 0:
+            raise where.fail(f'{key}.bend_angle', spec['bend_angle'], f'>= 0 {self.au_name}')
+        out = []
+        for phi in planes:
+            t, p = self._one_section(k, n, theta, phi)
+            out.append(self._bend_target(where, key, t, p, arc,
+                                         f'bend angle {theta:.6g} rad, plane {phi:.6g} rad'))
+        return out
+
+    def _random(self, where: _Where, value: Any):
+        key = 'random'
+        spec = self._mapping(where, key, value, {'count', 'seed', 'fraction'})
+        count = _count(where, f'{key}.count', spec.get('count', 10), 1)
+        if 'seed' not in spec:
+            raise where.fail(f'{key}.seed', None, 'required: an integer >= 0 (a random sweep '
+                             'must be reproducible)')
+        seed = _count(where, f'{key}.seed', spec['seed'], 0)
+        fraction = _number(where, f'{key}.fraction', spec.get('fraction', 1.0), 0.0, strict=True)
+        if fraction > 1:
+            raise where.fail(f'{key}.fraction', fraction, 'a number in (0, 1]')
+        spool = self.limits.spool
+        mid = 0.5 * (spool.angle_min + spool.angle_max)
+        half = 0.5 * fraction * (spool.angle_max - spool.angle_min)
+        rng = np.random.default_rng(seed)
+        out = []
+        # Rejection sampling: uniform in the (shrunk) angle box, kept where the model agrees.
+        for _ in range(100 * count):
+            angles = mid + half * rng.uniform(-1.0, 1.0, spool.n_motors)
+            if self.limits.length_problem(spool.angles_to_lengths(angles)) is None:
+                out.append((MOTOR_ANGLES, angles, 'random', angles.tolist()))
+                if len(out) == count:
+                    return out
+        raise where.fail(f'{key}.count', count, f'only {len(out)} valid samples found in '
+                         f'{100 * count} draws: lower fraction or count')
+
+    # --- the check shared by every target --------------------------------------------------
+
+    def _check(self, where: _Where, kind: str, values: np.ndarray, note: Optional[str],
+               shown: Any, label: str) -> Tuple[np.ndarray, np.ndarray]:
+        spool = self.limits.spool
+        field = kind if note is None else where.key
+        if label != f'step {where.step}':
+            field = f'{field} ({label.split("(", 1)[1].rstrip(")")})'
+        if kind == MOTOR_ANGLES:
+            angles = values
+            bad = np.flatnonzero((angles < spool.angle_min) | (angles > spool.angle_max))
+            if bad.size:
+                i = int(bad[0])
+                raise where.fail(field, shown, f'motor angle {angles[i]:.6g} rad of '
+                                 f'{spool.names[i]} is outside [{spool.angle_min[i]:.6g}, '
+                                 f'{spool.angle_max[i]:.6g}] rad (actuation.angle_min/max)')
+            lengths = spool.angles_to_lengths(angles)
+        else:
+            lengths = values
+            angles = spool.lengths_to_angles(lengths)
+        problem = self.limits.length_problem(lengths)
+        if problem is not None:
+            raise where.fail(field, shown, problem)
+        return np.asarray(angles, float), np.asarray(lengths, float)
+
+
+def parse_trial(data: Any, limits: Optional[TrialLimits] = None,
+                source: str = '<dict>', name: str = 'trial') -> Trial:
+    """Validate and expand a trial given as parsed YAML.
+
+    Parameters
+    ----------
+    data : dict
+        The trial (see the module docstring for the schema).
+    limits : TrialLimits, optional
+        The robot to check against (default: the built-in paper robot).
+    source : str
+        Name of the origin, first in every message.
+    name : str
+        Trial name when ``data`` has none.
+
+    Raises
+    ------
+    TrialError
+        Naming the step, the field, the value and what is allowed.
+    """
+    if not isinstance(data, dict):
+        raise TrialError(f'{source}: a trial file must be a mapping with a "steps" list, got '
+                         f'{type(data).__name__}')
+    limits = limits or TrialLimits.from_params({})
+    steps = _Parser(data, limits, source).parse()
+    return Trial(str(data.get('name', name)), str(data.get('description', '')), tuple(steps),
+                 source)
+
+
+def load_trial(path: Union[str, Path], limits: Optional[TrialLimits] = None) -> Trial:
+    """Read, validate and expand a trial file (see the module docstring).
+
+    Raises
+    ------
+    TrialError
+        Missing file, bad YAML, or a refused step (named).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise TrialError(f'cannot read trial file {path}: {exc.strerror}') from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' line {mark.line + 1}' if mark is not None else ''
+        raise TrialError(f'trial file {path}{where} is not valid YAML: '
+                         f'{getattr(exc, "problem", exc)}') from None
+    return parse_trial(data, limits, str(path), path.stem)

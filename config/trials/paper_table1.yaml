@@ -1,0 +1,29 @@
+# Trial file schema (cdsm trial FILE; the trial_runner node; see cdsm_ros/trials/schema.py):
+#   name, description        optional text
+#   length_unit: m | mm      unit of every length below (default m)
+#   angle_unit: rad | deg    unit of every angle below (default rad)
+#   ramp_time, hold_time     s, defaults of every step: linear ramp from the previous target,
+#                            then hold; each step may override them, and set repeat (>= 1)
+#   repeat                   play the whole step list this many times (>= 1)
+#   steps                    list; each step has exactly one target key:
+#     motor_angles: [a1, a2, a3]          -> motor_commands
+#     cable_lengths: [L1, L2, L3]         -> cable_length_commands
+#     bend: {bend_angle, bending_plane, arc_length (default: rest)}   PCC target -> lengths
+#     bending_sweep: {bend_angle: [from, to|max], bending_plane, points, section}
+#     circle: {bend_angle: x|max, bending_plane: [from, to], points, section}
+#     random: {count, seed, fraction}     uniform motor angles inside the limits
+# Every target is checked against actuation.angle_min/max, the spool length range and the PCC
+# model before anything moves; a refusal names the step, the field, the value and the rule.
+name: paper_table1
+description: The four cable-length sets of the paper's Table 1 (and Fig. 7), from straight.
+length_unit: mm
+ramp_time: 1.0
+hold_time: 2.0
+repeat: 1
+steps:
+  - cable_lengths: [85, 85, 85]      # straight (rest lengths)
+  - cable_lengths: [90, 70, 85]      # Table 1 row 1: theta 34.43 deg
+  - cable_lengths: [80, 85, 90]      # row 2: 16.54 deg
+  - cable_lengths: [75, 90, 85]      # row 3: 25.27 deg
+  - cable_lengths: [70, 95, 80]      # row 4: 41.62 deg (the paper's table prints 85 for L3)
+  - cable_lengths: [85, 85, 85]

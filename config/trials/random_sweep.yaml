@@ -1,0 +1,23 @@
+# Trial file schema (cdsm trial FILE; the trial_runner node; see cdsm_ros/trials/schema.py):
+#   name, description        optional text
+#   length_unit: m | mm      unit of every length below (default m)
+#   angle_unit: rad | deg    unit of every angle below (default rad)
+#   ramp_time, hold_time     s, defaults of every step: linear ramp from the previous target,
+#                            then hold; each step may override them, and set repeat (>= 1)
+#   repeat                   play the whole step list this many times (>= 1)
+#   steps                    list; each step has exactly one target key:
+#     motor_angles: [a1, a2, a3]          -> motor_commands
+#     cable_lengths: [L1, L2, L3]         -> cable_length_commands
+#     bend: {bend_angle, bending_plane, arc_length (default: rest)}   PCC target -> lengths
+#     bending_sweep: {bend_angle: [from, to|max], bending_plane, points, section}
+#     circle: {bend_angle: x|max, bending_plane: [from, to], points, section}
+#     random: {count, seed, fraction}     uniform motor angles inside the limits
+# Every target is checked against actuation.angle_min/max, the spool length range and the PCC
+# model before anything moves; a refusal names the step, the field, the value and the rule.
+name: random_sweep
+description: Twenty uniform random motor-angle sets inside 80 % of the limits (seeded).
+ramp_time: 1.0
+hold_time: 1.0
+steps:
+  - random: {count: 20, seed: 7, fraction: 0.8}
+  - motor_angles: [0.0, 0.0, 0.0]

@@ -1,0 +1,151 @@
+"""kinematics_node in-process: outputs equal the library, refusals publish nothing."""
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from rclpy.parameter import Parameter
+from ros_harness import overrides
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.rotations import quaternion_to_matrix
+from cdsm_ros.ros.kinematics_node import KinematicsNode
+
+NAMES = ['cable_1', 'cable_2', 'cable_3']
+
+
+class Probe:
+    """A probe node that publishes cable_lengths and records every output."""
+
+    def __init__(self, ros):
+        self.ros = ros
+        self.node = ros.node('kin_probe')
+        self.pub = self.node.create_publisher(JointState, 'cable_lengths', 10)
+        self.got = {'tip_pose': [], 'backbone': [], 'configuration': [], 'markers': []}
+        for topic, msg_type in (('tip_pose', PoseStamped), ('backbone', Path),
+                                ('configuration', JointState), ('markers', MarkerArray)):
+            self.node.create_subscription(msg_type, topic, self.got[topic].append, 10)
+
+    def send(self, positions, names=NAMES, stamp=Time(sec=12, nanosec=345)):
+        msg = JointState(name=list(names), position=[float(p) for p in positions])
+        msg.header.stamp = stamp
+        self.ros.spin_until(lambda: self.pub.get_subscription_count() > 0, 10,
+                            'kinematics_node subscription')
+        self.pub.publish(msg)
+
+    def wait(self, count=1, topics=('tip_pose', 'backbone', 'configuration')):
+        self.ros.spin_until(lambda: all(len(self.got[t]) >= count for t in topics), 10,
+                            f'{count} message(s) on {topics}')
+
+
+@pytest.fixture
+def setup(ros):
+    node = ros.add(KinematicsNode(context=ros.context))
+    return node, Probe(ros)
+
+
+def pose_matrix(pose):
+    t = np.eye(4)
+    t[:3, :3] = quaternion_to_matrix([pose.orientation.x, pose.orientation.y,
+                                      pose.orientation.z, pose.orientation.w])
+    t[:3, 3] = [pose.position.x, pose.position.y, pose.position.z]
+    return t
+
+
+def test_outputs_equal_the_library(setup):
+    node, probe = setup
+    lengths = [0.090, 0.070, 0.085]
+    probe.send(lengths)
+    probe.wait()
+    expected = RobotModel.from_params({}).forward(lengths)
+    tip = probe.got['tip_pose'][0]
+    assert tip.header.frame_id == 'cdsm_base'
+    assert (tip.header.stamp.sec, tip.header.stamp.nanosec) == (12, 345)
+    assert_allclose(pose_matrix(tip.pose), expected.tip, atol=1e-12)
+    path = probe.got['backbone'][0]
+    assert len(path.poses) == 1 + 20 and path.header.stamp.sec == 12
+    for pose, t in zip(path.poses, expected.backbone):
+        assert_allclose(pose_matrix(pose.pose), t, atol=1e-12)
+    config = probe.got['configuration'][0]
+    assert config.name == ['section_1/arc_length', 'section_1/curvature',
+                           'section_1/bending_plane', 'section_1/bend_angle']
+    c = expected.config
+    assert_allclose(config.position, [c.arc_length[0], c.curvature[0], c.bending_plane[0],
+                                      c.bend_angle[0]], rtol=1e-12)
+    # The paper's first row: 24.29 mm from the straight pose.
+    p = pose_matrix(tip.pose)[:3, 3]
+    assert_allclose(np.linalg.norm(p - [0, 0, config.position[0]]) * 1e3, 24.29, atol=0.005)
+
+
+def test_names_in_any_order_and_markers(setup):
+    node, probe = setup
+    probe.send([0.085, 0.090, 0.070], names=['cable_3', 'cable_1', 'cable_2'])
+    probe.wait(topics=('tip_pose', 'markers'))
+    expected = RobotModel.from_params({}).forward([0.090, 0.070, 0.085])
+    assert_allclose(pose_matrix(probe.got['tip_pose'][0].pose), expected.tip, atol=1e-12)
+    namespaces = {m.ns for m in probe.got['markers'][0].markers}
+    assert namespaces == {'cdsm/backbone', 'cdsm/disks', 'cdsm/cables'}
+    assert sum(m.ns == 'cdsm/cables' for m in probe.got['markers'][0].markers) == 3
+
+
+def test_unstamped_input_gets_the_node_clock(setup):
+    node, probe = setup
+    probe.send([0.08, 0.085, 0.09], stamp=Time())
+    probe.wait()
+    stamp = probe.got['tip_pose'][0].header.stamp
+    assert stamp.sec > 0
+
+
+@pytest.mark.parametrize('positions, names, why', [
+    ([0.09, 0.07], NAMES[:2], 'do not match'),
+    ([0.09, 0.07, 0.085], ['a', 'b', 'c'], 'do not match'),
+    ([0.09, float('nan'), 0.085], NAMES, 'L2 = nan m is not allowed'),
+    ([0.09, -0.07, 0.085], NAMES, 'L2 = -0.07 m is not allowed'),
+    ([0.25, 0.025, 0.025], NAMES, 'geometrically impossible'),
+    ([0.09, 0.07], [], 'with no names'),
+])
+def test_refused_input_publishes_nothing_and_node_lives(setup, positions, names, why):
+    node, probe = setup
+    probe.send(positions, names=names)
+    probe.ros.spin_until(lambda: node.refused == 1, 10, 'the refusal')
+    assert why in node.last_refusal
+    probe.ros.spin_for(0.2)
+    assert all(not v for v in probe.got.values())
+    probe.send([0.09, 0.07, 0.085])             # still alive and answering
+    probe.wait()
+    assert len(probe.got['tip_pose']) == 1
+
+
+def test_geometry_change_validated_as_a_whole(setup):
+    node, probe = setup
+    bad = node.set_parameters_atomically([Parameter('robot.section_count', value=2)])
+    assert not bad.successful
+    assert 'robot.cable_offset has 1 value(s)' in bad.reason
+    assert node.get_parameter('robot.section_count').value == 1
+    bad = node.set_parameters([Parameter('robot.cable_offset', value=[-0.01])])[0]
+    assert not bad.successful and 'cable_offset[0] = -0.01 m' in bad.reason
+    bad = node.set_parameters([Parameter('base_frame', value=' ')])[0]
+    assert not bad.successful and 'base_frame' in bad.reason
+    ok = node.set_parameters_atomically([
+        Parameter('robot.section_count', value=2),
+        Parameter('robot.cable_offset', value=[0.02, 0.015]),
+        Parameter('robot.cable_angles', value=[1.5708, 3.6652, 5.7596, 0.5, 2.6, 4.7]),
+        Parameter('robot.cable_names', value=[f'c{i}' for i in range(6)]),
+        Parameter('base_frame', value='arm_base')])
+    assert ok.successful, ok.reason
+    assert node.model.geometry.n_sections == 2
+    probe.send([0.08, 0.085, 0.09, 0.16, 0.17, 0.165], names=[f'c{i}' for i in range(6)])
+    probe.wait()
+    assert probe.got['tip_pose'][0].header.frame_id == 'arm_base'
+    assert len(probe.got['configuration'][0].name) == 8
+    assert len(probe.got['backbone'][0].poses) == 1 + 2 * 20
+
+
+def test_bad_start_up_parameters_raise(ros):
+    with pytest.raises(ValueError, match='robot.cable_angles has 3 value'):
+        KinematicsNode(context=ros.context, parameter_overrides=overrides(
+            {'robot.section_count': 2, 'robot.cable_offset': [0.02, 0.02]}))

@@ -1,0 +1,175 @@
+"""Recording real published messages into rosbag2 bags, read back by independent readers."""
+
+import shutil
+
+from geometry_msgs.msg import PoseStamped
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from nav_msgs.msg import Path as PathMsg
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+from sensor_msgs.msg import JointState
+import yaml
+
+from cdsm_ros.recording import BagWriter, make_qos, recover_bag
+from cdsm_ros.ros.recorder import Recorder
+
+N = 15
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stamp_ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def record(ros, path, storage, close=True):
+    """Publish N JointStates, N PoseStamped and one latched Path; return what was sent."""
+    probe = ros.node('probe')
+    joints = probe.create_publisher(JointState, 'cable_lengths', 10)
+    poses = probe.create_publisher(PoseStamped, 'tip_pose', 10)
+    latched = probe.create_publisher(PathMsg, 'backbone', LATCHED)
+    path_msg = PathMsg()
+    path_msg.header.frame_id = 'cdsm_base'
+    path_msg.poses = [PoseStamped() for _ in range(3)]
+    latched.publish(path_msg)       # before the recorder exists: only transient_local gets it
+    rec = ros.add(Recorder(str(path), ['cable_lengths', 'tip_pose', 'backbone'], storage,
+                           context=ros.context))
+    ros.spin_until(lambda: len(rec.subscribed) == 3, what='recorder subscriptions')
+    ros.spin_until(lambda: joints.get_subscription_count() and poses.get_subscription_count(),
+                   what='recorder matched')
+    sent = []
+    for i in range(N):
+        msg = JointState()
+        msg.header.stamp = probe.get_clock().now().to_msg()
+        msg.name = ['cable_1', 'cable_2', 'cable_3']
+        msg.position = [0.08 + 1e-4 * i, 0.085, 0.09]
+        joints.publish(msg)
+        pose = PoseStamped()
+        pose.header.stamp = msg.header.stamp
+        pose.pose.position.x = float(i)
+        poses.publish(pose)
+        sent.append(stamp_ns(msg.header))
+    ros.spin_until(lambda: rec.counts.get('/cable_lengths') == N
+                   and rec.counts.get('/tip_pose') == N and rec.counts.get('/backbone') == 1,
+                   what='all messages recorded')
+    if close:
+        rec.destroy_node()          # the Ctrl-C path: destroy_node closes the bag
+    return rec, sent
+
+
+@pytest.mark.parametrize('storage, ext', [('mcap', '.mcap'), ('sqlite3', '.db3')])
+def test_record_and_read_back_with_rosbags(ros, tmp_path, storage, ext):
+    bag = tmp_path / 'trial'
+    _, sent = record(ros, bag, storage)
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9 and meta['storage_identifier'] == storage
+    # ros2 bag reindex only finds '<name>_<N>.<ext>'.
+    assert meta['relative_file_paths'] == [f'trial_0{ext}']
+    assert sorted(p.name for p in bag.iterdir()) == ['metadata.yaml', f'trial_0{ext}']
+    topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+    assert topics['/cable_lengths']['message_count'] == N
+    assert topics['/backbone']['message_count'] == 1
+    qos = topics['/backbone']['topic_metadata']['offered_qos_profiles']
+    # Depth and history are not discovered over DDS (rosbag2 records the same).
+    assert qos[0]['durability'] == 'transient_local' and qos[0]['reliability'] == 'reliable'
+    assert topics['/cable_lengths']['topic_metadata']['offered_qos_profiles'][0][
+        'durability'] == 'volatile'
+    assert topics['/tip_pose']['topic_metadata']['type'] == 'geometry_msgs/msg/PoseStamped'
+
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        got = {}
+        times = []
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            got.setdefault(conn.topic, []).append(msg)
+            times.append(t)
+    assert [stamp_ns(m.header) for m in got['/cable_lengths']] == sent
+    assert [stamp_ns(m.header) for m in got['/tip_pose']] == sent
+    assert [m.pose.position.x for m in got['/tip_pose']] == [float(i) for i in range(N)]
+    assert list(got['/cable_lengths'][3].position) == pytest.approx([0.0803, 0.085, 0.09])
+    assert len(got['/backbone'][0].poses) == 3
+    # Receive times: never before the message was stamped on the same clock.
+    assert min(times) >= sent[0] - 10**9 and times == sorted(times)
+
+
+def test_mcap_reads_with_the_mcap_ros2_decoder(ros, tmp_path):
+    bag = tmp_path / 'mc'
+    _, sent = record(ros, bag, 'mcap')
+    with open(bag / 'mc_0.mcap', 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        stamps, counts = [], {}
+        for schema, channel, message, msg in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == '/cable_lengths':
+                stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+                assert schema.name == 'sensor_msgs/msg/JointState'
+                assert channel.message_encoding == 'cdr'
+        summary = reader.get_summary()
+    assert counts == {'/cable_lengths': N, '/tip_pose': N, '/backbone': 1}
+    assert stamps == sent
+    assert summary.statistics.message_count == 2 * N + 1
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_crash_leaves_a_recoverable_bag(ros, tmp_path, storage):
+    bag = tmp_path / 'live'
+    rec, sent = record(ros, bag, storage, close=False)
+    rec.bag.flush()
+    # A snapshot of the directory now is what a killed recorder leaves: no metadata.yaml,
+    # a storage file without its summary.
+    crashed = tmp_path / 'crashed'
+    shutil.copytree(bag, crashed)
+    assert not (crashed / 'metadata.yaml').exists()
+    with pytest.raises(Exception):
+        AnyReader([crashed], default_typestore=TYPESTORE).open()
+    fixed = recover_bag(crashed)
+    assert fixed == tmp_path / 'crashed_recovered'
+    with AnyReader([fixed], default_typestore=TYPESTORE) as reader:
+        conns = [c for c in reader.connections if c.topic == '/cable_lengths']
+        stamps = [stamp_ns(reader.deserialize(raw, c.msgtype).header)
+                  for c, _, raw in reader.messages(connections=conns)]
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert stamps == sent
+    assert qos['/backbone'][0].durability.name == 'TRANSIENT_LOCAL'
+    rec.destroy_node()
+    assert (bag / 'metadata.yaml').exists()
+
+
+def test_bag_writer_refusals(tmp_path):
+    (tmp_path / 'there').mkdir()
+    with pytest.raises(ValueError, match='there exists already'):
+        BagWriter(tmp_path / 'there')
+    with pytest.raises(ValueError, match="storage 'zip' is not one of"):
+        BagWriter(tmp_path / 'x', 'zip')
+    with BagWriter(tmp_path / 'y') as bag:
+        with pytest.raises(ValueError, match="type 'my_pkg/msg/Thing' is not a ROS 2 Jazzy"):
+            bag.add_topic('/t', 'my_pkg/msg/Thing', [make_qos()])
+        bag.add_topic('/t', 'std_msgs/msg/String', [make_qos()])
+        with pytest.raises(ValueError, match='registered already'):
+            bag.add_topic('/t', 'std_msgs/msg/String')
+    with pytest.raises(ValueError, match='expected a bag directory with one'):
+        recover_bag(tmp_path / 'there')
+
+
+def test_make_qos_infinite_durations_like_rosbag2():
+    q = make_qos()
+    assert (q.deadline.sec, q.deadline.nsec) == (9223372036, 854775807)
+
+
+def test_topic_that_appears_later_is_picked_up(ros, tmp_path):
+    rec = ros.add(Recorder(str(tmp_path / 'late'), ['motor_states'], context=ros.context))
+    assert rec.subscribed == [] and rec.missing() == []
+    probe = ros.node('probe')
+    pub = probe.create_publisher(JointState, 'motor_states', 10)
+    ros.spin_until(lambda: rec.subscribed == ['/motor_states'], what='periodic discovery')
+    ros.spin_until(pub.get_subscription_count, what='matched')
+    pub.publish(JointState(name=['motor_1'], position=[0.25]))
+    ros.spin_until(lambda: rec.counts.get('/motor_states') == 1, what='message recorded')
+    path = rec.close()
+    with AnyReader([path], default_typestore=TYPESTORE) as reader:
+        (conn, _, raw), = list(reader.messages())
+        assert list(reader.deserialize(raw, conn.msgtype).position) == [0.25]

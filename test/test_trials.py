@@ -1,0 +1,158 @@
+"""Trial files: schema, expansion, schedule and every refusal (no ROS)."""
+
+from pathlib import Path
+
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.trials import load_trial, parse_trial, Schedule, TrialError, TrialLimits
+
+TRIALS = Path(__file__).resolve().parent.parent / 'config' / 'trials'
+LIMITS = TrialLimits.from_params({})
+
+
+def trial(steps, **top):
+    return parse_trial(dict(steps=steps, **top), LIMITS, source='t.yaml')
+
+
+@pytest.mark.parametrize('name', ['paper_table1', 'bending_sweep', 'circle', 'random_sweep'])
+def test_shipped_trials_load(name):
+    t = load_trial(TRIALS / f'{name}.yaml', LIMITS)
+    assert t.name == name and t.steps and t.duration > 0
+    for s in t.steps:
+        assert LIMITS.length_problem(s.lengths) is None
+        assert_allclose(LIMITS.spool.angles_to_lengths(s.angles), s.lengths, atol=1e-15)
+
+
+def test_paper_table1_lengths_in_metres():
+    t = load_trial(TRIALS / 'paper_table1.yaml', LIMITS)
+    assert_allclose(t.steps[1].lengths, [0.090, 0.070, 0.085])
+    assert t.steps[1].kind == 'cable_lengths'
+
+
+def test_bending_sweep_reaches_the_limit_in_plane_0():
+    t = load_trial(TRIALS / 'bending_sweep.yaml', LIMITS)
+    model = RobotModel.from_params({})
+    sweep = t.steps[:8]
+    theta = [float(model.forward(s.lengths).config.bend_angle[0]) for s in sweep]
+    assert theta[0] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.diff(theta) > 0)
+    # The largest bend puts one cable exactly at the end of its spool range.
+    last = sweep[-1].lengths
+    assert min(abs(last - LIMITS.length_min).min(), abs(last - LIMITS.length_max).min()) < 1e-8
+    phi = model.forward(sweep[3].lengths).config.bending_plane[0]
+    assert phi == pytest.approx(0.0, abs=1e-9)
+
+
+def test_circle_keeps_the_bend_and_turns_the_plane():
+    t = trial([{'circle': {'bend_angle': 0.5, 'bending_plane': [0, np.pi], 'points': 5}}])
+    model = RobotModel.from_params({})
+    cfg = model.forward(np.array([s.lengths for s in t.steps])).config
+    assert_allclose(cfg.bend_angle[:, 0], 0.5, atol=1e-12)
+    assert_allclose(np.unwrap(cfg.bending_plane[:, 0]), np.linspace(0, np.pi, 5), atol=1e-12)
+    assert t.steps[2].label == 'step 1 (circle point 3/5)'
+
+
+def test_random_is_seeded_and_inside_limits():
+    spec = [{'random': {'count': 6, 'seed': 3, 'fraction': 0.5}}]
+    a, b = trial(spec), trial(spec)
+    assert_allclose([s.angles for s in a.steps], [s.angles for s in b.steps])
+    c = trial([{'random': {'count': 6, 'seed': 4, 'fraction': 0.5}}])
+    assert not np.allclose([s.angles for s in a.steps], [s.angles for s in c.steps])
+    assert np.all(np.abs([s.angles for s in a.steps]) <= 1.0)
+
+
+def test_repeat_and_units():
+    t = trial([{'motor_angles': [10, 0, -10], 'repeat': 2}, {'cable_lengths': [80, 85, 90]}],
+              angle_unit='deg', length_unit='mm', repeat=2, ramp_time=0.5, hold_time=0.25)
+    assert len(t.steps) == 6
+    assert_allclose(t.steps[0].angles, np.radians([10, 0, -10]))
+    assert_allclose(t.steps[2].lengths, [0.080, 0.085, 0.090])
+    assert t.duration == pytest.approx(6 * 0.75)
+
+
+def test_schedule_ramps_then_holds():
+    t = trial([{'motor_angles': [1.0, 0.0, -1.0], 'ramp_time': 2.0, 'hold_time': 1.0},
+               {'cable_lengths': [0.08, 0.08, 0.08], 'ramp_time': 0.0, 'hold_time': 1.0}])
+    s = Schedule(t, LIMITS, start_angles=[0.2, 0.2, 0.2])
+    assert s.duration == pytest.approx(4.0)
+    p = s.at(1.0)
+    assert (p.step, p.phase, p.kind) == (1, 'ramp', 'motor_angles')
+    assert_allclose(p.values, [0.6, 0.1, -0.4])
+    assert s.at(2.5).phase == 'hold' and s.at(2.5).progress() == 'step 1/2 hold 0.5/1.0 s'
+    p = s.at(3.2)
+    assert (p.step, p.phase, p.kind) == (2, 'hold', 'cable_lengths')
+    assert_allclose(p.values, [0.08] * 3)
+    assert s.at(10).phase == 'done'
+    assert s.hold_windows() == [(2.0, 3.0), (3.0, 4.0)]
+
+
+def test_schedule_ramp_between_kinds_is_straight_in_both_spaces():
+    t = trial([{'cable_lengths': [0.075, 0.085, 0.095], 'ramp_time': 1.0, 'hold_time': 1.0}])
+    s = Schedule(t, LIMITS)
+    mid = s.at(0.5)
+    assert_allclose(mid.values, [0.080, 0.085, 0.090])
+
+
+@pytest.mark.parametrize('steps, top, match', [
+    ([{'motor_angles': [0, 0, 2.5]}], {}, r"step 1 \(motor_angles\): field 'motor_angles' = "
+     r'\[0, 0, 2.5\].*motor angle 2.5 rad of motor_3 is outside \[-2, 2\]'),
+    ([{'motor_angles': [0, 0]}], {}, r"step 1.*'motor_angles' = \[0, 0\].*list of 3 numbers"),
+    ([{'motor_angles': [0, 0, 0]}, {'cable_lengths': [0.2, 0.085, 0.085]}], {},
+     r'step 2 \(cable_lengths\).*0.2 m of cable_1 is outside the spool range '
+     r'\[0.065, 0.105\] m'),
+    ([{'cable_lengths': [0.085, 0.085, 'x']}], {}, r"'cable_lengths\[2\]' = 'x'.*finite number"),
+    ([{'motor_angles': [0, 0, 0], 'ramp_time': -1}], {}, r"'ramp_time' = -1.*>= 0 s"),
+    ([{'motor_angles': [0, 0, 0], 'ramp_time': 0, 'hold_time': 0}], {}, r'ramp_time \+ hold'),
+    ([{'motor_angles': [0, 0, 0], 'repeat': 0}], {}, r"'repeat' = 0.*integer >= 1"),
+    ([{'motor_angles': [0, 0, 0], 'speed': 3}], {}, r"'speed' = 3.*not a step key"),
+    ([{'motor_angles': [0, 0, 0], 'cable_lengths': [1, 1, 1]}], {}, r'exactly one target'),
+    ([{'tip': [0, 0, 0.08]}], {}, r'step 1 \(tip\).*inverse kinematics'),
+    ([{'bend': {'bend_angle': -0.1, 'bending_plane': 0}}], {}, r"'bend.bend_angle' = -0.1"),
+    ([{'bend': {'bend_angle': 2.0, 'bending_plane': 0}}], {},
+     r'step 1 \(bend\).*outside the spool range'),
+    ([{'bend': {'bend_angle': 0.5}}], {}, r"'bend.bending_plane' = None.*required"),
+    ([{'circle': {'bend_angle': 1.5, 'points': 4}}], {},
+     r"step 1 \(circle\): field 'circle \(circle point 1/4\)'.*bend angle 1.5 rad.*spool"),
+    ([{'circle': {'bend_angle': 0.5, 'points': 1}}], {}, r"'circle.points' = 1.*>= 2"),
+    ([{'bending_sweep': {'bend_angle': [0, 'max'], 'section': 2}}], {},
+     r"'bending_sweep.section' = 2.*1..1"),
+    ([{'random': {'count': 3}}], {}, r"'random.seed' = None.*required"),
+    ([{'random': {'count': 3, 'seed': 1, 'fraction': 1.5}}], {}, r"'random.fraction' = 1.5"),
+    ([], {}, r"'steps' = \[\].*non-empty list"),
+    ([{'motor_angles': [0, 0, 0]}], {'length_unit': 'inch'}, r"'length_unit' = 'inch'"),
+    ([{'motor_angles': [0, 0, 0]}], {'stepz': 1}, r"'stepz' = 1.*not a trial key"),
+])
+def test_refusals_name_step_field_value(steps, top, match):
+    with pytest.raises(TrialError, match=match):
+        trial(steps, **top)
+
+
+def test_model_refusal_is_named():
+    # Wide spools: the lengths fit the spool range but no robot of this geometry has them.
+    limits = TrialLimits.from_params({'actuation.angle_min': [-8.0] * 3,
+                                      'actuation.angle_max': [8.0] * 3})
+    with pytest.raises(TrialError, match=r'step 1 \(cable_lengths\).*model refuses.*'
+                                         r'geometrically impossible'):
+        parse_trial({'steps': [{'cable_lengths': [0.01, 0.1, 0.01]}]}, limits, 't.yaml')
+
+
+def test_velocity_limit_refusal_names_step():
+    t = trial([{'motor_angles': [0, 0, 0]}, {'motor_angles': [1.5, 0, 0], 'ramp_time': 0.05}])
+    with pytest.raises(TrialError, match=r"step 2: field 'ramp_time' = 0.05.*30 rad/s > "
+                                         r'actuation.velocity_limit = 20 rad/s'):
+        Schedule(t, LIMITS)
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(TrialError, match='cannot read trial file .*nope.yaml'):
+        load_trial(tmp_path / 'nope.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('steps: [\n')
+    with pytest.raises(TrialError, match=r'bad.yaml line \d+ is not valid YAML'):
+        load_trial(bad)
+    bad.write_text('- 1\n')
+    with pytest.raises(TrialError, match='must be a mapping'):
+        load_trial(bad)
