@@ -1,0 +1,140 @@
+"""The suite as one: bringup in-process (motor command -> tip pose) and as executables."""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from cdsm_ros.actuation.config import ActuationConfig
+from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.paper import PAPER_TABLE_1
+from cdsm_ros.ros.bringup import create_nodes, destroy_nodes, NODE_NAMES
+
+BIN = Path(sys.prefix) / 'bin'
+
+
+@pytest.fixture
+def suite(ros):
+    nodes = create_nodes({'actuation.channel': f'bringup_{uuid.uuid4().hex}',
+                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
+                         context=ros.context)
+    for node in nodes:
+        ros.executor.add_node(node)
+    yield nodes
+    for node in nodes:
+        ros.executor.remove_node(node)
+    destroy_nodes(nodes)
+
+
+def test_motor_command_to_tip_pose(ros, suite):
+    assert [n.get_name() for n in suite] == list(NODE_NAMES)
+    probe = ros.node('chain_probe')
+    tips, lengths = {}, {}
+
+    def keep(table):
+        return lambda m: table.__setitem__((m.header.stamp.sec, m.header.stamp.nanosec), m)
+    probe.create_subscription(PoseStamped, 'tip_pose', keep(tips), 50)
+    probe.create_subscription(JointState, 'cable_lengths', keep(lengths), 50)
+    pub = probe.create_publisher(Float64MultiArray, 'motor_commands', 10)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, 'actuator subscription')
+    spool = ActuationConfig.from_params({}).spool
+    target_lengths = np.array(PAPER_TABLE_1[0][0]) * 1e-3          # 90, 70, 85 mm
+    angles = spool.lengths_to_angles(target_lengths)
+    assert_allclose(angles, [-0.5, 1.5, 0.0], atol=1e-12)           # r 10 mm, L0 85 mm
+    pub.publish(Float64MultiArray(data=angles.tolist()))
+    model = RobotModel.from_params({})
+    expected = model.forward(target_lengths, backbone=False).tip
+
+    def arrived():
+        for stamp, tip in tips.items():
+            p = tip.pose.position
+            if np.allclose([p.x, p.y, p.z], expected[:3, 3], atol=1e-6) and stamp in lengths:
+                return stamp
+        return None
+    stamp = ros.spin_until(arrived, 20, 'the tip of the commanded cable set')
+    # The tip is the model's answer for the measured lengths of the same stamp, exactly.
+    measured = np.array(lengths[stamp].position)
+    assert_allclose(measured, target_lengths, atol=1e-6)
+    p = tips[stamp].pose.position
+    assert_allclose([p.x, p.y, p.z], model.forward(measured, backbone=False).tip[:3, 3],
+                    atol=1e-12)
+
+
+def test_workspace_service_under_bringup(ros, suite):
+    client = ros.node('ws_client').create_client(Trigger, '/workspace_node/compute')
+    response = ros.call(client, Trigger.Request(), timeout=60)
+    assert response.success and '"reach": 0.105' in response.message
+
+
+def _start(argv, env_extra):
+    env = dict(os.environ, **env_extra)
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=env)
+
+
+def _wait_for(proc, text, timeout):
+    deadline = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line and proc.poll() is not None:
+            break
+        seen.append(line)
+        if text in line:
+            return seen
+    proc.kill()
+    raise AssertionError(f'{text!r} not seen in {timeout} s; output:\n' + ''.join(seen))
+
+
+def test_bringup_executable_stops_cleanly_on_sigint():
+    channel = f'exe_{uuid.uuid4().hex}'
+    proc = _start([str(BIN / 'bringup'), '--ros-args', '-p', f'actuation.channel:={channel}',
+                   '-p', 'workspace.compute_on_start:=false'], {})
+    try:
+        _wait_for(proc, 'cable_1', 30)      # the kinematics node's start-up line
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    assert 'Traceback' not in out
+
+
+def test_cdsm_run_once_reproduces_the_paper(tmp_path):
+    params = tmp_path / 'run.yaml'
+    params.write_text((Path(__file__).parent.parent / 'config' / 'cdsm.yaml').read_text()
+                      .replace('channel: cdsm_sim', f'channel: run_{uuid.uuid4().hex}')
+                      .replace('compute_on_start: true', 'compute_on_start: false'))
+    proc = subprocess.run([str(BIN / 'cdsm'), 'run', '--once', '--params', str(params)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split() for line in proc.stdout.splitlines() if line[:3].strip().isdigit()]
+    assert len(rows) == 4
+    for row, (cables, paper_error) in zip(rows, PAPER_TABLE_1):
+        commanded = [float(v) for v in row[1:4]]
+        measured = [float(v) for v in row[4:7]]
+        assert commanded == list(cables)
+        assert_allclose(measured, cables, atol=0.005)
+        assert float(row[-2]) == pytest.approx(paper_error, abs=0.005)
+    assert 'mean distance from the straight pose: 21.01 mm' in proc.stdout
+    assert 'Traceback' not in proc.stderr and 'never retrieved' not in proc.stderr
+
+
+def test_cdsm_run_refuses_a_bad_params_file(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters: [1\n')
+    proc = subprocess.run([str(BIN / 'cdsm'), 'run', '--once', '--params', str(bad)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and 'is not valid YAML' in proc.stderr

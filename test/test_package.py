@@ -1,0 +1,72 @@
+"""Package layout: package.xml declares what the code imports, the launch file is coherent."""
+
+import ast
+from pathlib import Path
+import sys
+import xml.etree.ElementTree as ET
+
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+# Python import name -> rosdep key (ROS packages are their own key).
+ROSDEP = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'matplotlib': 'python3-matplotlib',
+          'yaml': 'python3-yaml', 'can': 'python3-can', 'rosbags': 'python3-rosbags-pip',
+          'mcap': 'python3-mcap-pip'}
+
+
+def imported_modules(root: Path) -> set:
+    names = set()
+    for path in root.rglob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names.update(a.name.split('.')[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module.split('.')[0])
+    return names
+
+
+def test_every_runtime_import_is_declared():
+    xml = ET.parse(REPO / 'package.xml').getroot()
+    assert xml.get('format') == '3'
+    declared = {e.text for e in xml if e.tag in ('exec_depend', 'depend')}
+    third_party = imported_modules(REPO / 'cdsm_ros') - set(sys.stdlib_module_names) - {
+        'cdsm_ros'}
+    missing = {m for m in third_party if ROSDEP.get(m, m) not in declared}
+    assert not missing, f'imports not declared as exec_depend in package.xml: {missing}'
+
+
+def console_scripts() -> set:
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values):
+                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
+                    return {ast.literal_eval(e).split('=')[0].strip() for e in value.elts}
+    return set()
+
+
+def test_launch_file_starts_installed_executables_with_known_parameters():
+    tree = ast.parse((REPO / 'launch' / 'cdsm.launch.py').read_text())
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+             and getattr(n.func, 'id', None) == 'node']
+    executables = {ast.literal_eval(c.args[0]) for c in calls}
+    assert executables == {'motor_sim_node', 'actuator_node', 'kinematics_node',
+                           'workspace_node'}
+    assert executables <= console_scripts()
+    params = yaml.safe_load((REPO / 'config' / 'cdsm.yaml').read_text())['/**'][
+        'ros__parameters']
+    known = {f'actuation.{k}' for k in params['actuation']}
+    used = {k.value for n in ast.walk(tree) if isinstance(n, ast.Dict) for k in n.keys
+            if isinstance(k, ast.Constant) and str(k.value).startswith('actuation.')}
+    assert used and used <= known
+
+
+def test_every_params_file_parses_with_the_same_names():
+    default = yaml.safe_load((REPO / 'config' / 'cdsm.yaml').read_text())['/**'][
+        'ros__parameters']
+    hardware = yaml.safe_load((REPO / 'config' / 'cdsm_hardware.yaml').read_text())['/**'][
+        'ros__parameters']
+    assert set(hardware['actuation']) == set(default['actuation'])
+    assert hardware['actuation']['interface'] == 'socketcan'
+    assert hardware['actuation']['channel'] == 'can0'
+    assert hardware['actuation']['enable_on_start'] is False
