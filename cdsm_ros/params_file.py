@@ -10,7 +10,7 @@ from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any, Dict, Optional, Union
 
-import yaml
+from cdsm_ros.yaml_file import read_yaml
 
 
 class ParamsFileError(ValueError):
@@ -56,17 +56,7 @@ def load_params(path: Union[str, Path], node_name: str = 'cdsm') -> Dict[str, An
         The file is missing, is not YAML, or has no ``ros__parameters``.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ParamsFileError(f'cannot read params file {path}: {exc.strerror}') from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' line {mark.line + 1}' if mark is not None else ''
-        raise ParamsFileError(f'params file {path}{where} is not valid YAML: '
-                              f'{getattr(exc, "problem", exc)}') from exc
+    data = read_yaml(path, 'params file', ParamsFileError)
     if not isinstance(data, dict):
         raise ParamsFileError(f'params file {path} must map node names to '
                               "{'ros__parameters': {...}}, got " f'{type(data).__name__}')

@@ -24,6 +24,7 @@ from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from waits import wait_until
 
 _names = itertools.count()
 
@@ -50,15 +51,8 @@ class RosHarness:
     def spin_until(self, condition: Callable[[], object], timeout: float = 10.0,
                    what: Optional[str] = None):
         """Spin until ``condition()`` is truthy and return its value; fail at the deadline."""
-        deadline = time.monotonic() + timeout
-        while True:
-            value = condition()
-            if value:
-                return value
-            if time.monotonic() > deadline:
-                raise AssertionError(
-                    f'timed out after {timeout} s waiting for {what or condition}')
-            self.executor.spin_once(timeout_sec=0.01)
+        return wait_until(condition, timeout, what,
+                          step=lambda: self.executor.spin_once(timeout_sec=0.01))
 
     def spin_for(self, duration: float) -> None:
         """Spin for ``duration`` seconds (to show that something does *not* happen)."""

@@ -1,13 +1,13 @@
 """MotorBus against MotorSimulator on a private virtual channel per test."""
 
 import math
-import time
 import uuid
 
 import can
 from can.interfaces.virtual import VirtualBus
 import numpy as np
 import pytest
+from waits import wait_until
 
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.errors import ConfigError, MotorBusError
@@ -18,18 +18,6 @@ from cdsm_ros.actuation.sim import MotorSimulator
 
 IDS = (1, 2, 3)
 TIMEOUT = 0.15  # s, feedback timeout of the bus under test (shrunk to keep tests fast)
-
-
-def wait_until(condition, timeout=5.0, what=None):
-    """Poll until ``condition()`` is truthy; fail with ``what`` at the deadline."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = condition()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {timeout} s waiting for {what or condition}')
-        time.sleep(0.002)
 
 
 @pytest.fixture

@@ -1,6 +1,7 @@
 """Package layout: package.xml declares what the code imports, the launch file is coherent."""
 
 import ast
+import importlib.util
 from pathlib import Path
 import sys
 import xml.etree.ElementTree as ET
@@ -8,6 +9,17 @@ import xml.etree.ElementTree as ET
 import yaml
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def _tool(name: str):
+    """Import a script of tools/ (not a package) as a module."""
+    spec = importlib.util.spec_from_file_location(name, REPO / 'tools' / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+console_scripts = _tool('colcon_check').console_scripts
 # Python import name -> rosdep key (ROS packages are their own key).
 ROSDEP = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'matplotlib': 'python3-matplotlib',
           'yaml': 'python3-yaml', 'can': 'python3-can', 'rosbags': 'python3-rosbags-pip',
@@ -35,16 +47,6 @@ def test_every_runtime_import_is_declared():
     assert not missing, f'imports not declared as exec_depend in package.xml: {missing}'
 
 
-def console_scripts() -> set:
-    tree = ast.parse((REPO / 'setup.py').read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for key, value in zip(node.keys, node.values):
-                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
-                    return {ast.literal_eval(e).split('=')[0].strip() for e in value.elts}
-    return set()
-
-
 def test_launch_file_starts_installed_executables_with_known_parameters():
     tree = ast.parse((REPO / 'launch' / 'cdsm.launch.py').read_text())
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
@@ -52,7 +54,7 @@ def test_launch_file_starts_installed_executables_with_known_parameters():
     executables = {ast.literal_eval(c.args[0]) for c in calls}
     assert executables == {'motor_sim_node', 'actuator_node', 'kinematics_node',
                            'workspace_node'}
-    assert executables <= console_scripts()
+    assert executables <= set(console_scripts())
     params = yaml.safe_load((REPO / 'config' / 'cdsm.yaml').read_text())['/**'][
         'ros__parameters']
     known = {f'actuation.{k}' for k in params['actuation']}

@@ -51,9 +51,9 @@ from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 import numpy as np
-import yaml
 
 from cdsm_ros.trials.limits import TrialLimits
+from cdsm_ros.yaml_file import read_yaml
 
 MOTOR_ANGLES = 'motor_angles'
 CABLE_LENGTHS = 'cable_lengths'
@@ -470,15 +470,5 @@ def load_trial(path: Union[str, Path], limits: Optional[TrialLimits] = None) -> 
         Missing file, bad YAML, or a refused step (named).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise TrialError(f'cannot read trial file {path}: {exc.strerror}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' line {mark.line + 1}' if mark is not None else ''
-        raise TrialError(f'trial file {path}{where} is not valid YAML: '
-                         f'{getattr(exc, "problem", exc)}') from None
+    data = read_yaml(path, 'trial file', TrialError)
     return parse_trial(data, limits, str(path), path.stem)
