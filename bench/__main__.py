@@ -12,7 +12,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def main() -> int:
-    """Import and run each ``bench_*.py``'s ``main([])``."""
+    """Run every bench_*.py module of this folder, each with its default arguments."""
     sys.path.insert(0, str(HERE.parent))
     for path in sorted(HERE.glob('bench_*.py')):
         print(f'== {path.stem}', flush=True)
