@@ -26,7 +26,7 @@ from cdsm_ros.ros.actuator_node import ActuatorNode, DEFAULT_CABLE_NAMES
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
-FAST = {'actuation.feedback_timeout': 0.2, 'actuation.diagnostics_period': 0.1,
+FAST = {'actuation.feedback_timeout': 0.5, 'actuation.diagnostics_period': 0.1,
         'actuation.encoder_rate': 200.0, 'actuation.heartbeat_rate': 50.0}
 
 
@@ -385,3 +385,49 @@ def test_motor_sim_node_answers_on_its_channel(ros):
         bus.enable([5])
         ros.spin_until(lambda: bus.state(5).enabled and not bus.state(4).enabled)
     assert node.simulator.motor(5).axis_state == AxisState.IDLE
+
+
+# --- review findings: each test failed before its fix ----------------------------------------
+
+def test_drives_without_encoder_feedback_never_give_cable_lengths(ros):
+    """Heartbeats alone (encoder_rate 0): no position, so no cable lengths, and ~/zero says so."""
+    channel = f'test-{uuid.uuid4().hex}'
+    node = ros.add(MotorSimNode(context=ros.context, parameter_overrides=overrides({
+        'actuation.channel': channel, 'actuation.encoder_rate': 0.0,
+        'actuation.heartbeat_rate': 50.0})))
+    actuator = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides({
+        **FAST, 'actuation.channel': channel, 'actuation.simulate': False,
+        'actuation.encoder_rate': 0.0})))
+    probe = ros.node('nofeedback_probe')
+    cables, diags = [], []
+    probe.create_subscription(JointState, 'cable_lengths', cables.append, 10)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    ros.spin_until(lambda: all(s.axis_state for s in actuator.bus.states()), what='heartbeats')
+    ros.spin_until(lambda: len(diags) >= 3, what='diagnostics')
+    assert cables == []
+    assert actuator.bus.stale() == [1, 2, 3]
+    client = probe.create_client(Trigger, f'/{actuator.get_name()}/zero')
+    res = ros.call(client, Trigger.Request())
+    assert not res.success and 'no fresh position' in res.message
+    assert node.simulator is not None
+
+
+def test_a_command_does_not_send_frames_itself(rig):
+    """Setpoints go out on the control timer only, so the bus load is what was budgeted."""
+    before = rig.node.bus.stats().tx_frames
+    rig.node._on_motor_command(Float64MultiArray(data=[0.1, 0.2, 0.3]))
+    assert rig.node.bus.stats().tx_frames == before
+    assert np.allclose(rig.node.target, [0.1, 0.2, 0.3])
+    rig.ros.spin_until(lambda: rig.node.bus.stats().tx_frames >= before + 3,
+                       what='the control timer to send the target')
+
+
+@pytest.mark.parametrize('name, value, match', [
+    ('actuation.control_rate', 100, r"'actuation.control_rate' has the wrong type.*100\.0"),
+    ('actuation.winding_sign', [1, -1, 1], r'wrong type.*decimal point'),
+    ('actuation.control_rate', 50000.0, r"'actuation.control_rate'.*out of range"),
+])
+def test_parameter_type_and_range_errors_are_one_clear_value_error(ros, name, value, match):
+    with pytest.raises(ValueError, match=match):
+        ActuatorNode(context=ros.context, parameter_overrides=overrides(
+            {'actuation.channel': f'test-{uuid.uuid4().hex}', name: value}))

@@ -1,6 +1,8 @@
 """MotorBus against MotorSimulator on a private virtual channel per test."""
 
 import math
+import struct
+import threading
 import uuid
 
 import can
@@ -17,7 +19,7 @@ from cdsm_ros.actuation.protocols.odrive import AxisState, ODriveError
 from cdsm_ros.actuation.sim import MotorSimulator
 
 IDS = (1, 2, 3)
-TIMEOUT = 0.15  # s, feedback timeout of the bus under test (shrunk to keep tests fast)
+TIMEOUT = 0.5  # s, feedback timeout of the bus under test (short, yet far above load jitter)
 
 
 @pytest.fixture
@@ -287,3 +289,77 @@ def test_the_whole_stack_from_a_dict_without_ros(channel):
         sim = stack.simulator
     stack.close()  # twice is fine
     assert not any(sim.motor(n).closed_loop for n in IDS)
+
+
+# --- review findings: each test failed before its fix ----------------------------------------
+
+def test_heartbeats_without_positions_are_stale(channel):
+    # A drive that sends heartbeats but no encoder estimates has no position: never fresh.
+    with MotorSimulator(IDS, channel=channel, encoder_rate=0.0, heartbeat_rate=50.0):
+        with MotorBus(IDS, interface='virtual', channel=channel,
+                      feedback_timeout=TIMEOUT) as b:
+            wait_until(lambda: all(b.state(n).axis_state for n in IDS), what='heartbeats')
+            assert b.stale() == list(IDS)
+            assert all(math.isnan(p) for p in b.positions()[0])
+
+
+def test_close_waits_for_a_send_in_flight_and_idles_last(sim, channel):
+    """close() racing enable() must leave the drives idle, however the sends interleave."""
+    entered, release = threading.Event(), threading.Event()
+
+    class SlowBus(VirtualBus):
+        def send(self, msg, timeout=None):
+            # Hold the first CLOSED_LOOP request on the wire, as a full tx queue would.
+            if msg.arbitration_id & 0x1F == odrive.Cmd.SET_AXIS_STATE and msg.data[0] == 8 \
+                    and not entered.is_set():
+                entered.set()
+                release.wait(5.0)
+            super().send(msg, timeout)
+
+    slow = SlowBus(channel=channel, receive_own_messages=False)
+    b = MotorBus(IDS, bus=slow, feedback_timeout=TIMEOUT)
+    wait_until(lambda: fresh(b))
+    enabling = threading.Thread(target=b.enable)
+    enabling.start()
+    assert entered.wait(5.0)
+    closing = threading.Thread(target=b.close)
+    closing.start()
+    closing.join(0.2)          # close() must wait for the frame in flight ...
+    assert closing.is_alive()
+    release.set()
+    enabling.join(5.0)
+    closing.join(5.0)
+    assert b.closed
+    # ... so its IDLE frames come after it: no drive is left in closed loop.
+    wait_until(lambda: all(sim.motor(n).axis_state == AxisState.IDLE for n in IDS), 2.0,
+               'every drive idle')
+    slow.shutdown()
+
+
+def test_clear_errors_keeps_the_error_of_a_motor_not_reached(sim, bus, monkeypatch):
+    sim.raise_axis_error(2, ODriveError.MOTOR_OVER_TEMP)
+    wait_until(lambda: bus.faulted() == [2], what='axis error')
+    sim.silence(2)                           # no heartbeat will correct the local flag
+    real_send = bus.bus.send
+
+    def refuse_clear(msg, timeout=None):
+        if msg.arbitration_id == odrive.arbitration_id(2, odrive.Cmd.CLEAR_ERRORS):
+            raise can.CanOperationError('tx queue full')
+        real_send(msg, timeout)
+    monkeypatch.setattr(bus.bus, 'send', refuse_clear)
+    assert bus.clear_errors() == 1
+    assert bus.faulted() == [2]
+
+
+@pytest.mark.parametrize('value', [float('nan'), float('inf')])
+def test_simulator_ignores_non_finite_setpoints(sim, bus, raw, value):
+    bus.enable()
+    wait_until(lambda: all(sim.motor(n).closed_loop for n in IDS))
+    before = sim.positions()
+    nan_frame = can.Message(arbitration_id=odrive.arbitration_id(1, odrive.Cmd.SET_INPUT_POS),
+                            data=struct.pack('<fhh', value, 0, 0), is_extended_id=False)
+    raw.send(nan_frame)
+    wait_until(lambda: sim.motor(1).received.get('SetInputPos', 0) >= 1, what='frame handled')
+    assert sim.motor(1).input_pos == pytest.approx(before[0])
+    bus.set_positions([0.5, -0.2, 0.3])       # still alive and tracking
+    wait_until(lambda: abs(sim.positions()[0] - 0.5) < 1e-6, what='tracking after NaN')

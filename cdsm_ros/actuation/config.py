@@ -58,6 +58,15 @@ SPEC: Dict[str, Tuple[Any, str]] = {
 }
 DEFAULTS: Dict[str, Any] = {k: v[0] for k, v in SPEC.items()}
 
+#: Allowed (min, max) of the numeric parameters, for the nodes' descriptors.
+RANGES = {
+    'bitrate': (1, 8000000), 'control_rate': (0.1, 1000.0), 'feedback_timeout': (0.001, 60.0),
+    'encoder_rate': (0.0, 1000.0), 'heartbeat_rate': (0.0, 1000.0),
+    'max_bus_load': (0.01, 1.0), 'velocity_limit': (0.0, 1.0e4), 'current_limit': (0.0, 1.0e3),
+    'accel_limit': (0.001, 1.0e6), 'send_timeout': (0.0001, 1.0),
+    'diagnostics_period': (0.01, 60.0),
+}
+
 
 def _list(name: str, value, kind) -> tuple:
     if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):

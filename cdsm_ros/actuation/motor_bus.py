@@ -69,8 +69,11 @@ class MotorState:
     def age(self, now: Optional[float] = None) -> float:
         """Seconds since the older of the last frame and the last position (inf: never)."""
         now = time.monotonic() if now is None else now
-        oldest = min(self.stamp, self.position_stamp)
-        return math.inf if math.isnan(oldest) else now - oldest
+        # Not min(): min(x, nan) is x, so a motor that sends heartbeats but never a position
+        # would look fresh with a NaN position.
+        if math.isnan(self.stamp) or math.isnan(self.position_stamp):
+            return math.inf
+        return now - min(self.stamp, self.position_stamp)
 
     def is_stale(self, timeout: float, now: Optional[float] = None) -> bool:
         """Tell whether the motor was silent, or its position unknown, for > ``timeout`` s."""
@@ -175,6 +178,9 @@ class MotorBus:
                                       'unknown_frames', 'bad_frames', 'receive_errors'), 0)
         self._closed = False
         self._close_lock = threading.Lock()
+        # Held across the closed check and the send, so that close() (which marks the bus
+        # closed before sending IDLE) can never be overtaken by a late enable or setpoint.
+        self._tx_lock = threading.Lock()
         self._owns_bus = bus is None
         if bus is None:
             if not interface or not channel:
@@ -251,9 +257,10 @@ class MotorBus:
         MotorBusError
             The bus is closed.
         """
-        if self._closed:
-            raise MotorBusError('the motor bus is closed')
-        return self._send(msg)
+        with self._tx_lock:
+            if self._closed:
+                raise MotorBusError('the motor bus is closed')
+            return self._send(msg)
 
     def _send(self, msg: can.Message) -> bool:
         try:
@@ -332,13 +339,17 @@ class MotorBus:
     def clear_errors(self, node_ids: Optional[Iterable[int]] = None) -> int:
         """Clear latched errors of the given motors (default all); failures.
 
-        The local error flags are cleared too: the next heartbeat confirms or restores them.
+        The local error flags of a motor are cleared only when all its frames were sent (the
+        next heartbeat confirms or restores them); a motor whose request did not go out
+        keeps its error.
         """
-        targets = self._targets(node_ids)
-        failures = self._send_all(m for n in targets for m in self.protocol.clear_errors(n))
-        with self._lock:
-            for n in targets:
-                self._states[n] = replace(self._states[n], axis_error=0, disarm_reason=0)
+        failures = 0
+        for n in self._targets(node_ids):
+            missed = self._send_all(self.protocol.clear_errors(n))
+            failures += missed
+            if not missed:
+                with self._lock:
+                    self._states[n] = replace(self._states[n], axis_error=0, disarm_reason=0)
         return failures
 
     def set_limits(self, velocity_limit: float, current_limit: float,
@@ -412,8 +423,10 @@ class MotorBus:
             if self._closed:
                 return
             try:
-                failures = sum(not self._send(m) for n in self._ids
-                               for m in self.protocol.disable(n))
+                with self._tx_lock:
+                    self._closed = True       # first: no command can follow the IDLE frames
+                    failures = sum(not self._send(m) for n in self._ids
+                                   for m in self.protocol.disable(n))
                 if failures:
                     _log.error('could not send IDLE to every motor on close (%d failures)',
                                failures)

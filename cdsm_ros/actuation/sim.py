@@ -241,7 +241,7 @@ class MotorSimulator:
             now = time.monotonic()
             if now >= next_tick:
                 with self._lock:
-                    self._step(self.tick, now)
+                    self._guarded(self._step, self.tick, now)
                 next_tick += self.tick
                 if next_tick < now:  # fell behind (loaded machine): do not try to catch up
                     next_tick = now + self.tick
@@ -256,7 +256,7 @@ class MotorSimulator:
                 continue
             if msg is not None:
                 with self._lock:
-                    self._handle(msg, time.monotonic())
+                    self._guarded(self._handle, msg, time.monotonic())
         # Commands already on the bus when close() was called still count (the host's last
         # IDLE on shutdown), as on a real bus where the drives outlive the host.
         try:
@@ -287,6 +287,14 @@ class MotorSimulator:
             if self.heartbeat_rate and now >= m.next_heartbeat:
                 m.next_heartbeat = max(m.next_heartbeat + 1.0 / self.heartbeat_rate, now)
                 self._reply(m, Cmd.HEARTBEAT, now)
+
+    def _guarded(self, fn, *args) -> None:
+        # An unexpected error must not silently end the thread (the drives would go quiet
+        # and look like a cable fault): log it and keep simulating.
+        try:
+            fn(*args)
+        except Exception:  # noqa: B902 - the thread's last line of defence
+            _log.exception('simulator step failed; continuing')
 
     def _track(self, m: SimMotor, dt: float) -> None:
         # Trapezoid: the fastest velocity that can still stop at the target, within the
@@ -320,7 +328,13 @@ class MotorSimulator:
             if frame.cmd in odrive.DRIVE_TO_HOST:
                 self._reply(m, frame.cmd, now)
         elif isinstance(frame, odrive.SetInputPos):
-            m.input_pos = frame.position
+            # A NaN target would make the trapezoid run at the velocity limit for ever
+            # (min(limit, nan) is limit): the simulated drive keeps its last target.
+            if math.isfinite(frame.position):
+                m.input_pos = frame.position
+            else:
+                _log.warning('simulated drive %d ignores Set_Input_Pos %r', m.node_id,
+                             frame.position)
         elif isinstance(frame, odrive.SetAxisState):
             if frame.state == AxisState.CLOSED_LOOP_CONTROL:
                 if m.axis_error:
@@ -337,9 +351,10 @@ class MotorSimulator:
         elif isinstance(frame, odrive.SetControllerMode):
             m.control_mode, m.input_mode = frame.control_mode, frame.input_mode
         elif isinstance(frame, odrive.SetLimits):
-            if frame.velocity_limit > 0:
+            if math.isfinite(frame.velocity_limit) and frame.velocity_limit > 0:
                 m.velocity_limit = frame.velocity_limit
-            m.current_limit = frame.current_limit
+            if math.isfinite(frame.current_limit) and frame.current_limit >= 0:
+                m.current_limit = frame.current_limit
         # Drive -> host frames of other drives and Set_Input_Vel are ignored: position only.
 
     def _reply(self, m: SimMotor, cmd: int, now: float) -> None:

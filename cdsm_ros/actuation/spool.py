@@ -15,6 +15,9 @@ import numpy as np
 
 from cdsm_ros.actuation.errors import ConfigError, LimitError
 
+#: Relative slack of the angle limits for lengths at the ends of the range (rounding only).
+ANGLE_ROUNDING = 1e-9
+
 
 def _vector(name: str, value, n: Optional[int]) -> np.ndarray:
     arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else None
@@ -190,16 +193,21 @@ class SpoolMapping:
         """
         length = self._as_input(lengths, 'cable length', 'm')
         theta = self.lengths_to_angles(length)
-        bad = (theta < self.angle_min) | (theta > self.angle_max)
+        # The ends of the length range (angles_to_lengths of the limits) map back to the
+        # limits only to rounding: accept them, and clip onto the limit.
+        slack = ANGLE_ROUNDING * np.maximum(1.0, np.maximum(np.abs(self.angle_min),
+                                                            np.abs(self.angle_max)))
+        bad = (theta < self.angle_min - slack) | (theta > self.angle_max + slack)
         if np.any(bad):
             idx = tuple(np.argwhere(bad)[0])
             i = idx[-1]
             ends = self.angles_to_lengths(np.stack([self.angle_min, self.angle_max]))[:, i]
             raise LimitError(
-                f'cable length {length[idx]:.6g} m for {self.names[i]} needs the motor angle '
-                f'{theta[idx]:.6g} rad, outside [{self.angle_min[i]:.6g}, '
-                f'{self.angle_max[i]:.6g}] rad (lengths [{ends.min():.6g}, {ends.max():.6g}] m)')
-        return theta
+                f'cable length {float(length[idx])!r} m for {self.names[i]} needs the motor '
+                f'angle {float(theta[idx]):.9g} rad, outside [{float(self.angle_min[i])!r}, '
+                f'{float(self.angle_max[i])!r}] rad (lengths [{float(ends.min())!r}, '
+                f'{float(ends.max())!r}] m)')
+        return np.clip(theta, self.angle_min, self.angle_max)
 
     def rezeroed(self, angles) -> 'SpoolMapping':
         """Return a mapping in which ``angles`` are the zero angles (the rest lengths).

@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     from cdsm_ros.params_file import load_params
     from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
-    from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor
+    from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor, STARTUP_ERRORS
     from cdsm_ros.ros.paper_run import PaperTableRunner, play_table
 
     ros_args = ['--ros-args', '--params-file', args.params] if args.params else []
@@ -72,6 +72,11 @@ def run(args: argparse.Namespace) -> int:
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except STARTUP_ERRORS as exc:
+        if isinstance(exc, ValueError):
+            raise                          # bad input: exit 2 with one line (cli.main)
+        print(f'cdsm run: error: {exc}', file=sys.stderr)
+        return 1
     finally:
         if executor is not None:
             executor.shutdown()

@@ -31,25 +31,20 @@ from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from cdsm_ros.actuation.config import ActuationConfig, PREFIX, SPEC
+from cdsm_ros import topics
+from cdsm_ros.actuation.config import ActuationConfig, PREFIX, RANGES, SPEC
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.ros.node_support import declare, spin_node
 
 DEFAULT_CABLE_NAMES = ['cable_1', 'cable_2', 'cable_3']
 
 # Numeric parameters with a scalar range enforced by rcl (inclusive).
-_RANGES = {
-    'bitrate': (1, 8000000), 'control_rate': (0.1, 1000.0), 'feedback_timeout': (0.001, 60.0),
-    'encoder_rate': (0.0, 1000.0), 'heartbeat_rate': (0.0, 1000.0),
-    'max_bus_load': (0.01, 1.0), 'velocity_limit': (0.0, 1.0e4), 'current_limit': (0.0, 1.0e3),
-    'accel_limit': (0.001, 1.0e6), 'send_timeout': (0.0001, 1.0),
-    'diagnostics_period': (0.01, 60.0),
-}
 
 
 class ActuatorNode(Node):
@@ -82,7 +77,7 @@ class ActuatorNode(Node):
     def _setup(self) -> None:
         params = {}
         for name, (default, description) in SPEC.items():
-            lo, hi = _RANGES.get(name, (None, None))
+            lo, hi = RANGES.get(name, (None, None))
             params[name] = declare(self, PREFIX + name, default, description,
                                    minimum=lo, maximum=hi, read_only=True)
         self.cable_names = list(declare(
@@ -103,12 +98,17 @@ class ActuatorNode(Node):
         self.last_refusal = ''
         self._was_unhealthy = False
 
-        self.create_subscription(Float64MultiArray, 'motor_commands', self._on_motor_command, 10)
-        self.create_subscription(Float64MultiArray, 'cable_length_commands',
-                                 self._on_length_command, 10)
-        self._motor_pub = self.create_publisher(JointState, 'motor_states', 10)
-        self._cable_pub = self.create_publisher(JointState, 'cable_lengths', 10)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # Commands in a group of their own: in the control timer's group a slow 100 Hz
+        # timer on a loaded multi-threaded executor could starve them. They only replace
+        # the target array (one reference assignment), which the timer reads.
+        commands = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(Float64MultiArray, topics.MOTOR_COMMANDS,
+                                 self._on_motor_command, 10, callback_group=commands)
+        self.create_subscription(Float64MultiArray, topics.CABLE_LENGTH_COMMANDS,
+                                 self._on_length_command, 10, callback_group=commands)
+        self._motor_pub = self.create_publisher(JointState, topics.MOTOR_STATES, 10)
+        self._cable_pub = self.create_publisher(JointState, topics.CABLE_LENGTHS, 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/stop', self._on_stop)
         self.create_service(Trigger, '~/zero', self._on_zero)
@@ -164,14 +164,15 @@ class ActuatorNode(Node):
         except LimitError as exc:
             self._refuse(topic, str(exc))
             return
+        # Only the control timer sends: setpoints go out at control_rate whatever the topic
+        # rate, so the bus load stays what check_bus_load budgeted.
         self._target = np.array(target, dtype=float)
-        self._send_target()
 
     def _on_motor_command(self, msg: Float64MultiArray) -> None:
-        self._accept('motor_commands', msg, self.spool.check_angles)
+        self._accept(topics.MOTOR_COMMANDS, msg, self.spool.check_angles)
 
     def _on_length_command(self, msg: Float64MultiArray) -> None:
-        self._accept('cable_length_commands', msg, self.spool.check_lengths)
+        self._accept(topics.CABLE_LENGTH_COMMANDS, msg, self.spool.check_lengths)
 
     def _send_target(self) -> None:
         if self._enabled and self._target is not None and not self.bus.closed:
@@ -320,9 +321,12 @@ class ActuatorNode(Node):
             response.message = f'cannot zero: no fresh position from {stale}'
             return response
         positions, _ = self.bus.positions()
-        old_target = self._target
-        self.spool = self._stack.spool = self.spool.rezeroed(positions)
-        self._target = old_target
+        try:
+            spool = self.spool.rezeroed(positions)
+        except LimitError as exc:        # e.g. a non-finite position: nothing changes
+            response.success, response.message = False, f'cannot zero: {exc}'
+            return response
+        self.spool = self._stack.spool = spool
         response.success = True
         response.message = ('zero angles set to ' + ', '.join(
             f'{n}={p:.6f} rad' for n, p in zip(self.motor_names, positions))

@@ -27,7 +27,7 @@ from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
 from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
-from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor
+from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor, STARTUP_ERRORS
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node')
@@ -111,7 +111,7 @@ def main(args: Optional[List[str]] = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, RuntimeError, OSError) as exc:
+    except STARTUP_ERRORS as exc:
         rclpy.logging.get_logger('bringup').fatal(str(exc))
         return 1
     finally:

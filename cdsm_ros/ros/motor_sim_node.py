@@ -12,7 +12,7 @@ from typing import List, Optional
 
 from rclpy.node import Node
 
-from cdsm_ros.actuation.config import PREFIX, SPEC
+from cdsm_ros.actuation.config import PREFIX, RANGES, SPEC
 from cdsm_ros.actuation.sim import MotorSimulator
 from cdsm_ros.ros.node_support import declare, spin_node
 
@@ -33,21 +33,28 @@ class MotorSimNode(Node):
 
     def __init__(self, node_name: str = 'motor_sim_node', **kwargs):
         super().__init__(node_name, **kwargs)
-        p = {}
-        for name in _USED:
-            default, description = SPEC[name]
-            p[name] = declare(self, PREFIX + name, default, description, read_only=True,
-                              minimum=0.0 if isinstance(default, float) else None)
-        self.simulator = MotorSimulator(
-            list(p['node_ids']), interface=p['interface'], channel=p['channel'],
-            encoder_rate=p['encoder_rate'], heartbeat_rate=p['heartbeat_rate'],
-            velocity_limit=p['velocity_limit'] or 20.0, accel_limit=p['accel_limit'])
+        self.simulator = None
+        try:
+            p = {}
+            for name in _USED:
+                default, description = SPEC[name]
+                lo, hi = RANGES.get(name, (None, None))
+                p[name] = declare(self, PREFIX + name, default, description, read_only=True,
+                                  minimum=lo, maximum=hi)
+            self.simulator = MotorSimulator(
+                list(p['node_ids']), interface=p['interface'], channel=p['channel'],
+                encoder_rate=p['encoder_rate'], heartbeat_rate=p['heartbeat_rate'],
+                velocity_limit=p['velocity_limit'] or 20.0, accel_limit=p['accel_limit'])
+        except Exception:
+            self.destroy_node()  # nothing half-open stays behind a failed start
+            raise
         self.get_logger().info(
             f'simulating drives {list(p["node_ids"])} on {p["interface"]}:{p["channel"]}')
 
     def destroy_node(self):
         """Stop the simulator, then the node."""
-        self.simulator.close()
+        if self.simulator is not None:
+            self.simulator.close()
         return super().destroy_node()
 
 

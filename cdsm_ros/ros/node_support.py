@@ -11,6 +11,8 @@ from typing import Callable, Optional, Sequence, TypeVar
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -84,7 +86,20 @@ def declare(node: Node, name: str, default, description: str, *,
                 step=0.0)]
         else:
             descriptor.additional_constraints = f'each element in [{lo}, {hi}]'
-    return node.declare_parameter(name, default, descriptor).value
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except InvalidParameterTypeException as exc:
+        # The usual trap: `100` in a params file for a double parameter.
+        hint = ' (write numbers with a decimal point, e.g. 100.0, not 100)' \
+            if ptype in (ParameterType.PARAMETER_DOUBLE,
+                         ParameterType.PARAMETER_DOUBLE_ARRAY) else ''
+        raise ValueError(f'parameter {name!r} has the wrong type: {exc}{hint}') from None
+    except InvalidParameterValueException as exc:
+        raise ValueError(f'parameter {name!r}: {exc} ({description})') from None
+
+
+#: What a node's start-up can raise for bad configuration: reported in one line, exit 1.
+STARTUP_ERRORS = (ValueError, RuntimeError, OSError, ParameterException)
 
 
 class DrainingMultiThreadedExecutor(MultiThreadedExecutor):
@@ -130,7 +145,7 @@ def spin_node(node_factory: Callable[[], N], args: Optional[Sequence[str]] = Non
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, RuntimeError, OSError) as exc:
+    except STARTUP_ERRORS as exc:
         # Configuration errors (bad parameters, CAN interface missing) end the process with a
         # one-line reason instead of a traceback.
         logger = node.get_logger() if node is not None else rclpy.logging.get_logger('cdsm')
