@@ -3,6 +3,7 @@
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -41,7 +42,7 @@ def test_trial_refuses_a_bad_step_before_anything_starts(capsys, tmp_path):
     assert status == 2 and out == ''
     line = one_line_error(err, 'trial')
     assert "step 2 (motor_angles): field 'motor_angles' = [0, 3.0, 0]" in line
-    assert 'motor_2' in line and '[-2, 2] rad' in line
+    assert 'motor_2' in line and re.search(r'\[-2(\.0)?, 2(\.0)?\] rad', line)
 
 
 def test_trial_refusal_uses_the_params_file_limits(capsys, tmp_path):
@@ -64,8 +65,27 @@ def test_trial_check_lists_the_steps(capsys):
 def test_trial_missing_file_and_bad_rate(capsys, tmp_path):
     status, _, err = run(capsys, 'trial', tmp_path / 'none.yaml')
     assert status == 2 and 'cannot read trial file' in one_line_error(err, 'trial')
-    status, _, err = run(capsys, 'trial', REPO / 'config/trials/circle.yaml', '--rate', '0')
-    assert status == 2 and '--rate 0.0' in one_line_error(err, 'trial')
+
+
+@pytest.mark.parametrize('option, value, match', [
+    ('--rate', '0', '--rate 0 is not allowed: it must be in (0, 1000] Hz'),
+    ('--rate', '5000', '--rate 5000 is not allowed: it must be in (0, 1000] Hz'),
+    ('--timeout', '0', '--timeout 0 is not allowed: it must be in (0, 3600] s'),
+    ('--timeout', '-1', '--timeout -1 is not allowed: it must be in (0, 3600] s'),
+])
+def test_trial_out_of_range_options_are_one_line(capsys, option, value, match):
+    status, _, err = run(capsys, 'trial', REPO / 'config/trials/circle.yaml', option, value)
+    assert status == 2 and match in one_line_error(err, 'trial')
+
+
+@pytest.mark.parametrize('option, value', [('--timeout', 'nan'), ('--rate', 'inf'),
+                                           ('--rate', 'fast')])
+def test_trial_non_numbers_are_argparse_errors(capsys, option, value):
+    with pytest.raises(SystemExit) as exc:
+        main(['trial', str(REPO / 'config/trials/circle.yaml'), option, value])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and 'Traceback' not in err
+    assert f'argument {option}: {value!r} is not a' in err.strip().splitlines()[-1]
 
 
 def test_trial_without_a_suite_says_so(capsys):

@@ -319,7 +319,14 @@ def test_close_waits_for_a_send_in_flight_and_idles_last(sim, channel):
     slow = SlowBus(channel=channel, receive_own_messages=False)
     b = MotorBus(IDS, bus=slow, feedback_timeout=TIMEOUT)
     wait_until(lambda: fresh(b))
-    enabling = threading.Thread(target=b.enable)
+    outcome = []
+
+    def enable():
+        try:
+            outcome.append(b.enable())
+        except MotorBusError as exc:       # its later frames meet the closed bus
+            outcome.append(exc)
+    enabling = threading.Thread(target=enable)
     enabling.start()
     assert entered.wait(5.0)
     closing = threading.Thread(target=b.close)
@@ -330,6 +337,7 @@ def test_close_waits_for_a_send_in_flight_and_idles_last(sim, channel):
     enabling.join(5.0)
     closing.join(5.0)
     assert b.closed
+    assert len(outcome) == 1 and isinstance(outcome[0], MotorBusError)
     # ... so its IDLE frames come after it: no drive is left in closed loop.
     wait_until(lambda: all(sim.motor(n).axis_state == AxisState.IDLE for n in IDS), 2.0,
                'every drive idle')

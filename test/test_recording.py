@@ -1,11 +1,13 @@
 """Recording real published messages into rosbag2 bags, read back by independent readers."""
 
+import os
 import shutil
 
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Path as PathMsg
+import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
@@ -124,7 +126,7 @@ def test_crash_leaves_a_recoverable_bag(ros, tmp_path, storage):
     crashed = tmp_path / 'crashed'
     shutil.copytree(bag, crashed)
     assert not (crashed / 'metadata.yaml').exists()
-    with pytest.raises(Exception):
+    with pytest.raises(FileNotFoundError, match='Expected metadata file'):
         AnyReader([crashed], default_typestore=TYPESTORE).open()
     fixed = recover_bag(crashed)
     assert fixed == tmp_path / 'crashed_recovered'
@@ -137,6 +139,59 @@ def test_crash_leaves_a_recoverable_bag(ros, tmp_path, storage):
     assert qos['/backbone'][0].durability.name == 'TRANSIENT_LOCAL'
     rec.destroy_node()
     assert (bag / 'metadata.yaml').exists()
+
+
+def _joint_state(i):
+    msg = TYPESTORE.types['sensor_msgs/msg/JointState'](
+        header=TYPESTORE.types['std_msgs/msg/Header'](
+            stamp=TYPESTORE.types['builtin_interfaces/msg/Time'](sec=i, nanosec=0),
+            frame_id=''),
+        name=['cable_1'], position=np.array([0.08 + 1e-4 * i]), velocity=np.zeros(0),
+        effort=np.zeros(0))
+    return TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState')
+
+
+def test_mcap_cut_mid_chunk_keeps_the_chunks_before_the_cut(tmp_path):
+    # A recorder killed while the OS was writing a chunk leaves half of it on disk.
+    bag = BagWriter(tmp_path / 'live', 'mcap').open()
+    bag.add_topic('/cable_lengths', 'sensor_msgs/msg/JointState', [make_qos()])
+    for i in range(10):
+        bag.write('/cable_lengths', (i + 1) * 10**9, _joint_state(i))
+    bag.flush()
+    first = os.path.getsize(bag.storage_file)
+    for i in range(10, 20):
+        bag.write('/cable_lengths', (i + 1) * 10**9, _joint_state(i))
+    bag.flush()
+    second = os.path.getsize(bag.storage_file)
+    assert second > first
+    crashed = tmp_path / 'crashed'
+    crashed.mkdir()
+    data = bag.storage_file.read_bytes()[:(first + second) // 2]     # inside chunk 2
+    (crashed / 'crashed_0.mcap').write_bytes(data)
+    bag.close()
+    fixed = recover_bag(crashed)
+    with AnyReader([fixed], default_typestore=TYPESTORE) as reader:
+        stamps = [stamp_ns(reader.deserialize(raw, c.msgtype).header)
+                  for c, _, raw in reader.messages()]
+    assert stamps == [i * 10**9 for i in range(10)]
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_crashed_bag_under_a_path_with_uri_characters_is_recovered(tmp_path, storage):
+    # rosbags' own sqlite writer cannot create a bag under such a path, so it is written
+    # elsewhere and moved; the recovery reads it under a path with ?, # and %.
+    with BagWriter(tmp_path / 'run', storage) as bag:
+        bag.add_topic('/cable_lengths', 'sensor_msgs/msg/JointState', [make_qos()])
+        for i in range(3):
+            bag.write('/cable_lengths', (i + 1) * 10**9, _joint_state(i))
+    crashed = tmp_path / 'a?b#c%20d'
+    shutil.copytree(tmp_path / 'run', crashed)
+    (crashed / 'metadata.yaml').unlink()
+    fixed = recover_bag(crashed, tmp_path / 'fixed')
+    with AnyReader([fixed], default_typestore=TYPESTORE) as reader:
+        stamps = [stamp_ns(reader.deserialize(raw, c.msgtype).header)
+                  for c, _, raw in reader.messages()]
+    assert stamps == [0, 10**9, 2 * 10**9]
 
 
 def test_bag_writer_refusals(tmp_path):

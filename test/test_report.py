@@ -215,3 +215,64 @@ def test_bad_bags_are_refused_by_name(bag, tmp_path):
     (cut / 'run_0.mcap').write_bytes(data[:len(data) // 2])
     with pytest.raises(ValueError, match=r'bag .*cut cannot be read: '):
         read_bag(cut)
+
+
+def _write_bag(path, topics):
+    """Write ``{topic: (msgtype, [(t_ns, message), ...])}`` into a new mcap bag."""
+    from cdsm_ros.recording import BagWriter, make_qos
+    with BagWriter(path, 'mcap') as out:
+        for topic, (msgtype, rows) in topics.items():
+            out.add_topic(topic, msgtype, [make_qos()])
+            for t, msg in rows:
+                out.write(topic, t, TYPESTORE.serialize_cdr(msg, msgtype))
+    return path
+
+
+def _array(values):
+    Msg = TYPESTORE.types['std_msgs/msg/Float64MultiArray']
+    Layout = TYPESTORE.types['std_msgs/msg/MultiArrayLayout']
+    return Msg(layout=Layout(dim=[], data_offset=0), data=np.array(values, float))
+
+
+def _states(position, t_ns):
+    Msg = TYPESTORE.types['sensor_msgs/msg/JointState']
+    Header = TYPESTORE.types['std_msgs/msg/Header']
+    Time = TYPESTORE.types['builtin_interfaces/msg/Time']
+    return Msg(header=Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9),
+                             frame_id=''),
+               name=['motor_1', 'motor_2', 'motor_3'], position=np.array(position, float),
+               velocity=np.zeros(0), effort=np.zeros(0))
+
+
+def test_one_wrong_width_command_is_left_out_and_the_rest_kept(tmp_path):
+    s = 10**9
+    cmds = [(1 * s, _array([0.1, 0.2, 0.3])), (2 * s, _array([9.0, 9.0, 9.0, 9.0])),
+            (3 * s, _array([0.0, 0.0, 0.0]))]
+    states = [(t * s // 2, _states([0.05, 0.1, 0.15], t * s // 2)) for t in (3, 5, 7)]
+    bag = _write_bag(tmp_path / 'wide', {
+        '/motor_commands': ('std_msgs/msg/Float64MultiArray', cmds),
+        '/motor_states': ('sensor_msgs/msg/JointState', states)})
+    rep = make_report(bag, tmp_path / 'r', min_hold=0.5)
+    track = rep.summary['tracking']
+    assert track is not None and track['commands_from'] == ['motor_commands']
+    # 1.5 s and 2.5 s against the first command (the 4-value one was refused), 3.5 s the last.
+    errors = np.array([[-0.05, -0.1, -0.15], [-0.05, -0.1, -0.15], [0.05, 0.1, 0.15]])
+    assert track['samples'] == 3
+    assert track['max_abs_rad'] == pytest.approx(0.15)
+    assert track['rms_rad'] == pytest.approx(np.sqrt(np.mean(errors ** 2)))
+    holds = rep.summary['holds']
+    assert [h['commanded_angles_rad'] for h in holds] == [[0.1, 0.2, 0.3], [0.0, 0.0, 0.0]]
+    assert holds[0]['end_s'] - holds[0]['begin_s'] == pytest.approx(2.0)
+
+
+def test_find_matches_suite_topic_names_exactly(tmp_path):
+    s = 10**9
+    Markers = TYPESTORE.types['visualization_msgs/msg/MarkerArray']
+    bag = _write_bag(tmp_path / 'ns', {
+        '/workspace/markers': ('visualization_msgs/msg/MarkerArray', [(s, Markers(markers=[]))]),
+        '/robot_1/motor_states': ('sensor_msgs/msg/JointState', [(s, _states([0, 0, 0], s))])})
+    data = read_bag(bag)
+    assert data.find('markers') is None
+    assert data.find('workspace/markers').topic == '/workspace/markers'
+    assert data.find('motor_states').topic == '/robot_1/motor_states'
+    assert data.find('/motor_states') is None

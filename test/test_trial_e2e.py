@@ -4,21 +4,26 @@ import json
 import os
 import subprocess
 import sys
+import uuid
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
+from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 import yaml
 
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.report import make_report
+from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.bringup import create_nodes
 from cdsm_ros.ros.recorder import Recorder
 from cdsm_ros.ros.trial_runner import TrialRunner
@@ -35,7 +40,7 @@ STEPS = [
 @pytest.fixture
 def suite(ros):
     # A channel of its own, so no other test's virtual bus hears these drives.
-    params = {'actuation.channel': f'e2e_{id(ros)}', 'workspace.samples': 2000}
+    params = {'actuation.channel': f'e2e_{uuid.uuid4().hex}', 'workspace.samples': 2000}
     for node in create_nodes(params, ros.context):
         ros.add(node)
     return ros
@@ -152,3 +157,118 @@ def test_cdsm_trial_plays_and_records(suite, tmp_path):
     assert counts['/motor_states'] > 0 and counts['/backbone'] > 0
     want = TrialLimits.from_params({}).bend_lengths([0.3], [1.0], [0.085])
     assert np.allclose(last[-1].data, want)
+
+
+LONG = [{'motor_angles': [0.2, 0.0, 0.0], 'ramp_time': 0.2, 'hold_time': 60.0}]
+
+
+def actuator(ros, **params):
+    """Start an actuator node with the simulator in it, on a virtual channel of its own."""
+    values = {'actuation.channel': f'trial_{uuid.uuid4().hex}', 'actuation.simulate': True,
+              'actuation.diagnostics_period': 0.1, **params}
+    return ros.add(ActuatorNode(context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in values.items()]))
+
+
+def runner_for(ros, steps, **params):
+    trial = parse_trial({'steps': steps}, TrialLimits.from_params({}), 't.yaml')
+    return ros.add(TrialRunner(trial=trial, context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()]))
+
+
+def test_runner_refuses_disabled_drives(ros):
+    act = actuator(ros, **{'actuation.enable_on_start': False})
+    runner = runner_for(ros, STEPS[:1])
+    ros.spin_until(lambda: runner.done, timeout=20.0, what='runner refused')
+    assert not runner.ok and runner.published == 0
+    assert "'actuator_node' reports its drives disabled" in runner.error
+    assert '~/enable' in runner.error and act.refused_commands == 0
+
+
+def test_runner_fails_when_the_actuator_refuses_commands_while_playing(ros):
+    act = actuator(ros)
+    runner = runner_for(ros, LONG)
+    ros.spin_until(lambda: runner.state == 'playing' and runner.published, timeout=20.0,
+                   what='playing')
+    probe = ros.node('probe')
+    pub = probe.create_publisher(Float64MultiArray, 'motor_commands', 10)
+    ros.spin_until(lambda: pub.get_subscription_count() >= 1, what='matched')
+    pub.publish(Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0]))     # wrong width: refused
+    ros.spin_until(lambda: runner.done, timeout=20.0, what='runner failed')
+    assert act.refused_commands >= 1
+    assert not runner.ok
+    assert "actuator 'actuator_node' refused 1 command(s) while the trial played" in \
+        runner.error
+
+
+def test_runner_fails_when_the_drives_are_stopped_while_playing(ros):
+    actuator(ros)
+    runner = runner_for(ros, LONG)
+    ros.spin_until(lambda: runner.state == 'playing' and runner.published, timeout=20.0,
+                   what='playing')
+    probe = ros.node('probe')
+    stop = ros.call(probe.create_client(Trigger, '/actuator_node/stop'), Trigger.Request())
+    assert stop.success, stop.message
+    ros.spin_until(lambda: runner.done, timeout=20.0, what='runner failed')
+    assert not runner.ok and 'disabled its drives while the trial played' in runner.error
+
+
+class FakeActuator:
+    """Subscribes to the commands, publishes a 'can bus' status and motor_states on demand."""
+
+    def __init__(self, ros, enabled='true'):
+        self.node = ros.node('fake_actuator')
+        self.node.create_subscription(Float64MultiArray, 'motor_commands', lambda m: None, 10)
+        self.states = self.node.create_publisher(JointState, 'motor_states', 10)
+        self.diag = self.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.enabled = enabled
+        self.diagnose = False
+        self.node.create_timer(0.05, self._tick)
+
+    def _tick(self):
+        if self.diagnose:
+            status = DiagnosticStatus(name='actuator_node: can bus', values=[
+                KeyValue(key='enabled', value=self.enabled),
+                KeyValue(key='refused_commands', value='0')])
+            self.diag.publish(DiagnosticArray(status=[status]))
+
+    def publish_states(self, positions):
+        self.states.publish(JointState(name=['motor_1', 'motor_2', 'motor_3'],
+                                       position=[float(p) for p in positions]))
+
+
+def test_runner_refuses_nan_start_angles(ros):
+    fake = FakeActuator(ros)
+    fake.diagnose = True
+    runner = runner_for(ros, LONG, state_timeout=30.0)
+    ros.spin_until(lambda: fake.states.get_subscription_count() >= 1, what='matched')
+
+    def nan_sent():
+        fake.publish_states([0.0, float('nan'), 0.0])
+        return runner.done
+    ros.spin_until(nan_sent, timeout=20.0, what='runner refused')
+    assert not runner.ok and runner.published == 0
+    assert 'motor_states reports motor_2 at nan rad' in runner.error
+
+
+def test_runner_does_not_start_from_stale_angles(ros):
+    fake = FakeActuator(ros)
+    runner = runner_for(ros, LONG, state_max_age=0.2, state_timeout=1.0)
+    ros.spin_until(lambda: fake.states.get_subscription_count() >= 1, what='matched')
+    fake.publish_states([1.0, 1.0, 1.0])
+    ros.spin_until(lambda: 'motor_3' in runner._measured, what='state received')
+    received = runner._measured['motor_3'][1]
+    ros.spin_until(lambda: runner._now() - received > 0.3, what='the state is stale')
+    fake.diagnose = True          # now the runner may start: from the zero angles
+    ros.spin_until(lambda: runner.schedule is not None or runner.done, timeout=20.0,
+                   what='runner started')
+    assert runner.error is None
+    assert np.array_equal(runner.schedule.start_angles, np.zeros(3))
+
+
+def test_runner_without_diagnostics_says_so(ros):
+    FakeActuator(ros)
+    runner = runner_for(ros, LONG, state_timeout=0.5)
+    ros.spin_until(lambda: runner.done, timeout=20.0, what='runner refused')
+    assert not runner.ok and runner.published == 0
+    assert "no /diagnostics status 'actuator_node: can bus'" in runner.error

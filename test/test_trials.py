@@ -8,6 +8,7 @@ import pytest
 
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.trials import load_trial, parse_trial, Schedule, TrialError, TrialLimits
+from cdsm_ros.trials.schema import MAX_STEPS
 
 TRIALS = Path(__file__).resolve().parent.parent / 'config' / 'trials'
 LIMITS = TrialLimits.from_params({})
@@ -98,11 +99,11 @@ def test_schedule_ramp_between_kinds_is_straight_in_both_spaces():
 
 @pytest.mark.parametrize('steps, top, match', [
     ([{'motor_angles': [0, 0, 2.5]}], {}, r"step 1 \(motor_angles\): field 'motor_angles' = "
-     r'\[0, 0, 2.5\].*motor angle 2.5 rad of motor_3 is outside \[-2, 2\]'),
+     r'\[0, 0, 2.5\].*motor angle of motor_3 is 2.5 rad, outside .*\[-2, 2\] rad'),
     ([{'motor_angles': [0, 0]}], {}, r"step 1.*'motor_angles' = \[0, 0\].*list of 3 numbers"),
     ([{'motor_angles': [0, 0, 0]}, {'cable_lengths': [0.2, 0.085, 0.085]}], {},
-     r'step 2 \(cable_lengths\).*0.2 m of cable_1 is outside the spool range '
-     r'\[0.065, 0.105\] m'),
+     r'step 2 \(cable_lengths\).*cable length 0.2 m for motor_1 .*outside.*'
+     r'lengths \[0.065, 0.105'),
     ([{'cable_lengths': [0.085, 0.085, 'x']}], {}, r"'cable_lengths\[2\]' = 'x'.*finite number"),
     ([{'motor_angles': [0, 0, 0], 'ramp_time': -1}], {}, r"'ramp_time' = -1.*>= 0 s"),
     ([{'motor_angles': [0, 0, 0], 'ramp_time': 0, 'hold_time': 0}], {}, r'ramp_time \+ hold'),
@@ -112,10 +113,10 @@ def test_schedule_ramp_between_kinds_is_straight_in_both_spaces():
     ([{'tip': [0, 0, 0.08]}], {}, r'step 1 \(tip\).*inverse kinematics'),
     ([{'bend': {'bend_angle': -0.1, 'bending_plane': 0}}], {}, r"'bend.bend_angle' = -0.1"),
     ([{'bend': {'bend_angle': 2.0, 'bending_plane': 0}}], {},
-     r'step 1 \(bend\).*outside the spool range'),
+     r'step 1 \(bend\).*needs the motor angle .*outside'),
     ([{'bend': {'bend_angle': 0.5}}], {}, r"'bend.bending_plane' = None.*required"),
     ([{'circle': {'bend_angle': 1.5, 'points': 4}}], {},
-     r"step 1 \(circle\): field 'circle \(circle point 1/4\)'.*bend angle 1.5 rad.*spool"),
+     r"step 1 \(circle\): field 'circle \(circle point 1/4\)'.*bend angle 1.5 rad.*outside"),
     ([{'circle': {'bend_angle': 0.5, 'points': 1}}], {}, r"'circle.points' = 1.*>= 2"),
     ([{'bending_sweep': {'bend_angle': [0, 'max'], 'section': 2}}], {},
      r"'bending_sweep.section' = 2.*1..1"),
@@ -156,3 +157,60 @@ def test_file_errors(tmp_path):
     bad.write_text('- 1\n')
     with pytest.raises(TrialError, match='must be a mapping'):
         load_trial(bad)
+
+
+@pytest.mark.parametrize('lengths', [[0.065, 0.065, 0.065], [0.105, 0.105, 0.105],
+                                     [0.065, 0.105, 0.085]])
+def test_spool_range_ends_pass_the_trial_check_and_the_actuator(lengths):
+    # 0.065 / 0.105 m are the range ends of the default spools (rest 0.085 m, r 0.01 m,
+    # +-2 rad) but need 2.0000000000000004 rad in floating point: the trial check and the
+    # actuator's check are the same one, so both accept them.
+    limits = TrialLimits.from_params({})
+    try:
+        t = parse_trial({'steps': [{'cable_lengths': lengths}]}, limits, 't.yaml')
+    except TrialError as exc:
+        if 'model refuses' not in str(exc):
+            raise
+        t = None        # the model may refuse a combination; the range check is what matters
+    assert limits.spool.check_lengths(lengths).shape == (3,)
+    if t is not None:
+        assert_allclose(t.steps[0].lengths, lengths)
+    assert limits.length_problem(lengths) is None or 'model refuses' in \
+        limits.length_problem(lengths)
+
+
+def test_spool_range_end_refusals_agree_with_the_actuator():
+    limits = TrialLimits.from_params({})
+    just_out = [0.105 + 1e-6, 0.085, 0.085]
+    problem = limits.length_problem(just_out)
+    with pytest.raises(ValueError) as actuator:
+        limits.spool.check_lengths(just_out)
+    assert problem == f'{actuator.value} (actuation.angle_min/max)'
+    assert limits.angle_problem([0.0, 2.0, -2.0]) is None
+    assert 'motor_2' in limits.angle_problem([0.0, 2.0 + 1e-6, 0.0])
+
+
+@pytest.mark.parametrize('step, field, shown', [
+    ({'bending_sweep': {'points': 100_000_000}}, 'bending_sweep.points', '100000000'),
+    ({'circle': {'bend_angle': 0.3, 'points': 100_000_000}}, 'circle.points', '100000000'),
+    ({'random': {'count': 100_000_000, 'seed': 0}}, 'random.count', '100000000'),
+    ({'motor_angles': [0, 0, 0], 'repeat': 100_000_000}, 'motor_angles', r'\[0, 0, 0\]'),
+])
+def test_oversized_trial_is_refused_before_it_is_generated(step, field, shown):
+    # 1e8 targets would take minutes and GBs: being refused at all proves nothing was made.
+    with pytest.raises(TrialError, match=rf"step 1 \(\w+\): field '{field}' = {shown} is not "
+                                         rf'allowed: at most {MAX_STEPS} explicit steps'):
+        trial([step])
+
+
+def test_oversized_by_the_trial_repeat_is_refused():
+    with pytest.raises(TrialError, match=rf'at most {MAX_STEPS} explicit steps.*trial repeat '
+                                         r'100000000'):
+        trial([{'motor_angles': [0, 0, 0]}], repeat=100_000_000)
+
+
+@pytest.mark.parametrize('bad', [np.nan, np.inf])
+def test_schedule_refuses_non_finite_start_angles(bad):
+    t = trial([{'motor_angles': [0.1, 0, 0]}])
+    with pytest.raises(ValueError, match=rf'start angle of motor_2 is {bad!r} rad'):
+        Schedule(t, LIMITS, start_angles=[0.0, bad, 0.0])

@@ -6,9 +6,16 @@ import argparse
 import sys
 import time
 
-from cdsm_ros.cli.common import add_params_argument, read_params
+from cdsm_ros.cli.common import add_params_argument, finite_float, read_params
 from cdsm_ros.recording.bag_writer import STORAGES
 from cdsm_ros.trials import load_trial, Schedule, TrialLimits
+
+
+#: Ranges of the trial runner's publish_rate [Hz] and start_timeout [s] parameters.
+MAX_RATE = 1000.0
+MAX_TIMEOUT = 3600.0
+#: Longest wait for the recorder to have every published setpoint [s].
+RECORD_DRAIN_TIMEOUT = 5.0
 
 
 def add_parser(sub) -> None:
@@ -26,10 +33,14 @@ def add_parser(sub) -> None:
                    help="record the suite's topics while playing into this new bag")
     p.add_argument('--storage', choices=sorted(STORAGES), default='mcap',
                    help='bag storage with --record (default: mcap)')
-    p.add_argument('--rate', type=float, default=50.0, metavar='HZ',
-                   help='setpoint publish rate (default: 50)')
-    p.add_argument('--timeout', type=float, default=10.0, metavar='S',
-                   help='longest wait for the actuator to subscribe (default: 10)')
+    p.add_argument('--rate', type=finite_float, default=50.0, metavar='HZ',
+                   help=f'setpoint publish rate, in (0, {MAX_RATE:g}] (default: 50)')
+    p.add_argument('--timeout', type=finite_float, default=10.0, metavar='S',
+                   help='longest wait for the actuator to subscribe, in (0, '
+                        f'{MAX_TIMEOUT:g}] (default: 10)')
+    p.add_argument('--actuator', default='actuator_node', metavar='NAME',
+                   help='node name of the actuator whose /diagnostics say whether it accepts '
+                        'commands (default: actuator_node)')
     p.add_argument('--check', action='store_true',
                    help='only validate the trial and print its steps; start nothing')
     p.set_defaults(run=run)
@@ -43,8 +54,12 @@ def _progress(sp) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate, then play the trial; 0 played, 1 no actuator / failed, 2 refused."""
     params = read_params(args.params)
-    if not args.rate > 0:
-        raise ValueError(f'--rate {args.rate} is not allowed: it must be > 0 Hz')
+    if not 0 < args.rate <= MAX_RATE:
+        raise ValueError(f'--rate {args.rate:g} is not allowed: it must be in '
+                         f'(0, {MAX_RATE:g}] Hz')
+    if not 0 < args.timeout <= MAX_TIMEOUT:
+        raise ValueError(f'--timeout {args.timeout:g} is not allowed: it must be in '
+                         f'(0, {MAX_TIMEOUT:g}] s')
     limits = TrialLimits.from_params(params)
     trial = load_trial(args.file, limits)            # TrialError (ValueError) -> exit 2
     Schedule(trial, limits)
@@ -81,6 +96,7 @@ def _play(args, params, trial) -> int:
         overrides = [Parameter(k, value=v) for k, v in keep.items()] + [
             Parameter('publish_rate', value=float(args.rate)),
             Parameter('start_timeout', value=float(args.timeout)),
+            Parameter('actuator_name', value=str(args.actuator)),
             Parameter('min_subscribers', value=2 if recorder else 1)]
 
         def recorder_ready() -> bool:
@@ -94,9 +110,12 @@ def _play(args, params, trial) -> int:
         executor.add_node(runner)
         ok = runner.wait(executor)
         if ok and recorder is not None:
-            # Let the last feedback after the final hold reach the bag.
-            end = time.monotonic() + 0.3
-            while time.monotonic() < end:
+            # Every setpoint published reaches the bag before it is closed (the runner has
+            # already waited for the actuator's diagnostics after the last one).
+            def recorded() -> int:
+                return sum(recorder.counts.get(t, 0) for t in runner.command_topics)
+            end = time.monotonic() + RECORD_DRAIN_TIMEOUT
+            while recorded() < runner.published and time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
         sys.stderr.write('\n')
         if not ok:

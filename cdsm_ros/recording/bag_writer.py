@@ -128,7 +128,8 @@ class BagWriter:
             storage.conn.close()
             os.rename(old, new)
             import sqlite3
-            storage.conn = sqlite3.connect(f'file:{new}', uri=True)
+            # A URI, percent-encoded: a path with ?, # or % stays one path.
+            storage.conn = sqlite3.connect(Path(new).resolve().as_uri(), uri=True)
             storage.cursor = storage.conn.cursor()
             storage.path = new
 

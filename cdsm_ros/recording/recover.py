@@ -49,7 +49,8 @@ def _mcap_records(path: Path) -> Tuple[List[_Topic], Iterator[_Msg]]:
 
 
 def _sqlite_records(path: Path) -> Tuple[List[_Topic], Iterator[_Msg]]:
-    conn = sqlite3.connect(f'file:{path}?mode=ro', uri=True)
+    # A percent-encoded URI: a path with ?, # or % stays one path.
+    conn = sqlite3.connect(path.resolve().as_uri() + '?mode=ro', uri=True)
     try:
         rows = conn.execute('SELECT id, name, type, offered_qos_profiles FROM topics '
                             'ORDER BY id').fetchall()

@@ -10,6 +10,7 @@ from rosbags.highlevel import AnyReader
 import yaml
 
 from cdsm_ros.recording import jazzy_typestore
+from cdsm_ros.topics import SUITE_TOPICS
 
 
 @dataclass
@@ -51,11 +52,17 @@ class BagData:
         """Return the topic whose name is ``name`` relative to any namespace, or None.
 
         ``'motor_states'`` matches ``/motor_states`` and ``/robot_1/motor_states``; the
-        shortest match wins. An absolute ``name`` must match exactly.
+        shortest match wins. A topic that is another, longer suite topic in a namespace is no
+        match: ``'markers'`` does not match ``/workspace/markers`` (that is
+        ``workspace/markers``). An absolute ``name`` must match exactly.
         """
         if name.startswith('/'):
             return self.topics.get(name)
-        hits = [t for t in self.topics if t == '/' + name or t.endswith('/' + name)]
+        longer = [t for t in SUITE_TOPICS
+                  if not t.startswith('/') and t != name and t.endswith('/' + name)]
+        hits = [t for t in self.topics
+                if (t == '/' + name or t.endswith('/' + name))
+                and not any(t == '/' + other or t.endswith('/' + other) for other in longer)]
         return self.topics[min(hits, key=len)] if hits else None
 
 

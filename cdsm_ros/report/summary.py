@@ -5,7 +5,8 @@ Definitions (all times are bag receive times):
 - rate [Hz]: ``(count - 1) / (last - first)``; gaps: intervals longer than 3x the median.
 - commanded motor angles: the last ``motor_commands`` or ``cable_length_commands`` message
   (lengths turned into angles by the spool mapping) at or before each ``motor_states``
-  message; tracking error = measured - commanded [rad], per motor RMS and max |.|.
+  message; a message without exactly one finite value per motor is left out (the actuator
+  refused it); tracking error = measured - commanded [rad], per motor RMS and max |.|.
 - tip: ``tip_pose`` positions, or where that topic was not recorded, the model's tip from
   ``cable_lengths``; path length = sum of the distances between consecutive tips [m];
   reach = the largest distance of the tip from the base origin [m].
@@ -72,7 +73,10 @@ class Commands:
 
 
 def commands(tables: Dict[str, Table], limits: TrialLimits) -> Optional[Commands]:
-    """Merge both command topics into commanded motor angles (wrong-size messages dropped)."""
+    """Merge both command topics into commanded motor angles.
+
+    Only messages of exactly ``n_motors`` finite values count: the actuator refuses others.
+    """
     n = limits.n_motors
     parts, sources = [], []
     for name, to_angles in ((MOTOR_COMMANDS, lambda v: v),
@@ -81,10 +85,10 @@ def commands(tables: Dict[str, Table], limits: TrialLimits) -> Optional[Commands
         if table is None or not len(table):
             continue
         data = table.matrix('', [f'data_{i}' for i in range(n)])
-        ok = np.all(np.isfinite(data), axis=1)
-        width = len(table.names_with('data_'))
-        if width != n:
-            continue
+        # Per message: one of the wrong size was refused by the actuator, so it was never
+        # commanded; the others still count.
+        size = table.columns.get('size', np.full(len(table), np.nan))
+        ok = (size == n) & np.all(np.isfinite(data), axis=1)
         if np.any(ok):
             parts.append((table.columns['time'][ok], to_angles(data[ok])))
             sources.append(name)

@@ -5,7 +5,8 @@ and, for messages with a header, ``stamp`` [s since the epoch]; then per type:
 
 - sensor_msgs/JointState: ``position.<name>``, ``velocity.<name>``, ``effort.<name>`` (the
   union of names over the topic; a name missing from a message is empty/NaN);
-- std_msgs/Float64MultiArray: ``data_0`` ...;
+- std_msgs/Float64MultiArray: ``size`` (values in the message), ``data_0`` ... (NaN past
+  a message's size);
 - geometry_msgs/PoseStamped: ``position.x/y/z`` [m], ``orientation.x/y/z/w``;
 - nav_msgs/Path: ``poses`` (count) and the last pose's ``end.x/y/z`` [m];
 - everything else: a count of its main sequence where there is one (``status``, ``markers``,
@@ -66,8 +67,10 @@ def _joint_rows(msgs: List[Any]) -> Dict[str, List[float]]:
 
 def _array_rows(msgs: List[Any]) -> Dict[str, List[float]]:
     width = max((len(m.data) for m in msgs), default=0)
-    return {f'data_{i}': [float(m.data[i]) if i < len(m.data) else math.nan for m in msgs]
-            for i in range(width)}
+    cols = {'size': [float(len(m.data)) for m in msgs]}
+    cols.update({f'data_{i}': [float(m.data[i]) if i < len(m.data) else math.nan
+                               for m in msgs] for i in range(width)})
+    return cols
 
 
 def _pose_rows(msgs: List[Any]) -> Dict[str, List[float]]:

@@ -1,26 +1,38 @@
 """The trial runner node: plays a trial file on the running suite, then stops.
 
 It waits (up to ``start_timeout``) until the actuator subscribes to the command topics the
-trial uses, takes the measured ``motor_states`` as the start of the first ramp (the zero
-angles if none arrive within ``state_timeout``), then publishes the schedule's setpoint on
-``motor_commands`` / ``cable_length_commands`` at ``publish_rate``. Every target was checked
-when the file was loaded (limits, spool range, model), so a bad trial never moves a motor.
+trial uses, then (up to ``state_timeout``) for the actuator's ``/diagnostics`` and recent
+``motor_states``. It refuses to start when the actuator reports its drives disabled
+(``enabled: false`` in the ``'<actuator_name>: can bus'`` status: call ``~/enable``) or sends
+no diagnostics; it takes the measured motor angles (received within ``state_max_age``) as the
+start of the first ramp (the zero angles if none arrive; a NaN angle is refused), then
+publishes the schedule's setpoint on ``motor_commands`` / ``cable_length_commands`` at
+``publish_rate``. Every target was checked when the file was loaded (limits, spool range,
+model), so a bad trial never moves a motor. The trial fails when the actuator's
+``refused_commands`` count grows, or its drives are disabled (``~/stop``), while it plays;
+after the last setpoint it waits for one more diagnostics message to see the last commands
+accepted.
 
 When the trial has been played (or has failed), :attr:`TrialRunner.done` is true and
 :meth:`TrialRunner.wait` returns; ``main`` then shuts down. Nothing calls ``sys.exit`` in a
 callback.
 
 Parameters: ``trial_file`` (path), ``publish_rate`` [Hz], ``start_timeout`` [s],
-``state_timeout`` [s], ``min_subscribers``, and the ``actuation.*`` / ``robot.*`` parameters
-of the limits and the model (same names and defaults as the other nodes).
+``state_timeout`` [s], ``state_max_age`` [s], ``actuator_name``, ``min_subscribers``, and the
+``actuation.*`` / ``robot.*`` parameters of the limits and the model (same names and defaults
+as the other nodes).
 """
 
 from __future__ import annotations
 
-from typing import Callable, Dict, List, Optional
+import math
+import time
+from typing import Callable, Dict, List, Optional, Tuple
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -28,8 +40,9 @@ from std_msgs.msg import Float64MultiArray
 
 from cdsm_ros.actuation.config import SPEC as ACTUATION_SPEC
 from cdsm_ros.kinematics.model import ROBOT_DEFAULTS
+from cdsm_ros.ros.kinematics_node import ROBOT_DESCRIPTIONS
 from cdsm_ros.ros.node_support import declare
-from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, MOTOR_COMMANDS, MOTOR_STATES
+from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, MOTOR_STATES
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
 from cdsm_ros.trials import Trial, TrialError, TrialLimits
 
@@ -78,10 +91,18 @@ class TrialRunner(Node):
                                     minimum=0.1, maximum=1000.0, read_only=True)
         self.start_timeout = declare(self, 'start_timeout', 10.0, 'longest wait for the '
                                      'actuator to subscribe to the commands [s]',
-                                     minimum=0.0, maximum=3600.0)
-        self.state_timeout = declare(self, 'state_timeout', 2.0, 'longest wait for '
+                                     minimum=0.0, maximum=3600.0, read_only=True)
+        self.state_timeout = declare(self, 'state_timeout', 3.0, 'longest wait, once the '
+                                     'actuator has subscribed, for its /diagnostics and for '
                                      'motor_states to start the first ramp from [s]',
-                                     minimum=0.0, maximum=3600.0)
+                                     minimum=0.0, maximum=3600.0, read_only=True)
+        self.state_max_age = declare(self, 'state_max_age', 0.5, 'oldest motor_states '
+                                     'value the first ramp may start from [s]',
+                                     minimum=0.001, maximum=3600.0, read_only=True)
+        self.actuator_name = declare(self, 'actuator_name', 'actuator_node', 'node name of '
+                                     "the actuator, whose '<name>: can bus' /diagnostics "
+                                     'status says whether it accepts commands',
+                                     read_only=True)
         self.min_subscribers = declare(self, 'min_subscribers', 1, 'subscribers each command '
                                        'topic needs before the trial starts', minimum=0,
                                        maximum=100)
@@ -91,8 +112,9 @@ class TrialRunner(Node):
             params['actuation.' + name] = declare(self, 'actuation.' + name, default,
                                                   description, read_only=True)
         for name, default in ROBOT_DEFAULTS.items():
-            params[name] = declare(self, name, default, f'robot geometry ({name}), see '
-                                   'config/cdsm.yaml', read_only=True)
+            text, lo, hi = ROBOT_DESCRIPTIONS[name]
+            params[name] = declare(self, name, default, text, minimum=lo, maximum=hi,
+                                   read_only=True)
         self.limits = TrialLimits.from_params(params)
         if trial is None:
             if not trial_file:
@@ -107,8 +129,15 @@ class TrialRunner(Node):
         self._pubs: Dict[str, object] = {
             kind: self.create_publisher(Float64MultiArray, TOPIC_OF[kind], 10)
             for kind in (MOTOR_ANGLES, CABLE_LENGTHS) if kind in kinds}
-        self._measured: Dict[str, float] = {}
+        # motor name -> (position [rad], receive time [s]); only recent values start a ramp.
+        self._measured: Dict[str, Tuple[float, float]] = {}
         self.create_subscription(JointState, MOTOR_STATES, self._on_states, 10)
+        # The actuator's bus status: (enabled, refused_commands, receive time [s]).
+        self._bus_status: Optional[Tuple[str, Optional[int], float]] = None
+        self._other_actuators: List[str] = []
+        self._refused_at_start: Optional[int] = None
+        self._done_at: Optional[float] = None
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, 10)
         self.schedule: Optional[Schedule] = None
         self.state = 'waiting'
         self.error: Optional[str] = None
@@ -133,13 +162,57 @@ class TrialRunner(Node):
         """True when the whole trial was played."""
         return self.state == 'done'
 
+    @property
+    def command_topics(self) -> List[str]:
+        """Fully qualified names of the command topics this trial publishes on."""
+        return [p.topic_name for p in self._pubs.values()]
+
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_states(self, msg: JointState) -> None:
-        self._measured.update(zip(msg.name, msg.position))
+        now = self._now()
+        for name, position in zip(msg.name, msg.position):
+            self._measured[name] = (float(position), now)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        want = f'{self.actuator_name}: can bus'
+        for status in msg.status:
+            if status.name != want:
+                if status.name.endswith(': can bus') and status.name not in \
+                        self._other_actuators:
+                    self._other_actuators.append(status.name)
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            try:
+                refused: Optional[int] = int(values.get('refused_commands', ''))
+            except ValueError:
+                refused = None
+            self._bus_status = (values.get('enabled', ''), refused, self._now())
+            if self.state in ('playing', 'finishing'):
+                self._check_playing()
+
+    def _check_playing(self) -> None:
+        enabled, refused, received = self._bus_status
+        if enabled == 'false':
+            self._fail(f'the actuator {self.actuator_name!r} disabled its drives while the '
+                       f'trial played ({self._where()}; ~/stop?): the rest of the trial was '
+                       'not played')
+        elif refused is not None and self._refused_at_start is not None \
+                and refused > self._refused_at_start:
+            self._fail(f'the actuator {self.actuator_name!r} refused '
+                       f'{refused - self._refused_at_start} command(s) while the trial played '
+                       f'(refused_commands {self._refused_at_start} -> {refused}, '
+                       f'{self._where()}): see its log for why')
+        elif self.state == 'finishing' and received > self._done_at:
+            self._finish()
+
+    def _where(self) -> str:
+        return 'before the first setpoint' if self.last is None else f'at {self.last.label}'
 
     def _fail(self, reason: str) -> None:
+        if self.done:
+            return
         self.state, self.error = 'failed', reason
         self._timer.cancel()
         self.get_logger().error(reason)
@@ -154,6 +227,12 @@ class TrialRunner(Node):
         now = self._now()
         if self.state == 'waiting':
             self._wait(now)
+        if self.state == 'finishing':
+            if now - self._done_at > self.state_timeout:
+                self._fail(f'no /diagnostics from the actuator {self.actuator_name!r} within '
+                           f'state_timeout = {self.state_timeout:g} s after the last setpoint: '
+                           'cannot tell whether it accepted the last commands')
+            return
         if self.state != 'playing':
             return
         sp = self.schedule.at(now - self._t0)
@@ -167,10 +246,15 @@ class TrialRunner(Node):
         if self._on_progress is not None:
             self._on_progress(sp)
         if sp.phase == 'done':
-            self.state = 'done'
-            self._timer.cancel()
-            self.get_logger().info(f'trial {self.trial.name!r} done: {self.published} '
-                                   'setpoints published')
+            # Done once a diagnostics message received after the last setpoint shows it
+            # accepted (refused_commands unchanged).
+            self.state, self._done_at = 'finishing', now
+
+    def _finish(self) -> None:
+        self.state = 'done'
+        self._timer.cancel()
+        self.get_logger().info(f'trial {self.trial.name!r} done: {self.published} '
+                               'setpoints published')
 
     def _wait(self, now: float) -> None:
         if not (self._subscribed() and (self._ready is None or self._ready())):
@@ -182,24 +266,54 @@ class TrialRunner(Node):
             return
         if self._subscribed_at is None:
             self._subscribed_at = now
-        names = list(self.limits.spool.names)
-        have = all(n in self._measured for n in names)
-        if not have and now - self._subscribed_at < self.state_timeout:
+        waited = now - self._subscribed_at
+        timed_out = waited >= self.state_timeout
+        if self._bus_status is None:
+            if timed_out:
+                others = (f'; /diagnostics has {self._other_actuators} (set actuator_name)'
+                          if self._other_actuators else '')
+                self._fail(f'no /diagnostics status {self.actuator_name + ": can bus"!r} from '
+                           f'the actuator within state_timeout = {self.state_timeout:g} s (it '
+                           'publishes one every actuation.diagnostics_period): cannot tell '
+                           f'whether it accepts commands{others}')
             return
-        start = np.array([self._measured[n] for n in names]) if have else None
-        if not have:
-            self.get_logger().warning('no motor_states: the first ramp starts from the zero '
-                                      'angles')
+        enabled, refused, _ = self._bus_status
+        if enabled != 'true':
+            self._fail(f'the actuator {self.actuator_name!r} reports its drives disabled '
+                       f'(enabled = {enabled!r}): it would refuse every command; call '
+                       f'~/enable first (ros2 service call /{self.actuator_name}/enable '
+                       "std_srvs/srv/SetBool '{data: true}')")
+            return
+        names = list(self.limits.spool.names)
+        recent = {n: self._measured[n][0] for n in names if n in self._measured
+                  and now - self._measured[n][1] <= self.state_max_age}
+        have = len(recent) == len(names)
+        if not have and not timed_out:
+            return
+        start = None
+        if have:
+            bad = [n for n in names if not math.isfinite(recent[n])]
+            if bad:
+                self._fail(f'motor_states reports {bad[0]} at {recent[bad[0]]!r} rad: the '
+                           'first ramp cannot start from a motor angle that is not finite '
+                           '(is the encoder working?)')
+                return
+            start = np.array([recent[n] for n in names])
+        else:
+            missing = [n for n in names if n not in recent]
+            self.get_logger().warning(f'no recent motor_states for {missing} (within '
+                                      f'state_max_age = {self.state_max_age:g} s): the first '
+                                      'ramp starts from the zero angles')
         try:
             self.schedule = Schedule(self.trial, self.limits, start)
-        except TrialError as exc:
+        except ValueError as exc:           # TrialError: a ramp too fast from the start
             self._fail(str(exc))
             return
+        self._refused_at_start = refused
         self.state, self._t0 = 'playing', now
 
     def wait(self, executor, timeout: Optional[float] = None) -> bool:
         """Spin ``executor`` until :attr:`done` (or ``timeout`` s of wall time); return ok."""
-        import time
         deadline = None if timeout is None else time.monotonic() + timeout
         while not self.done and (deadline is None or time.monotonic() < deadline):
             executor.spin_once(timeout_sec=0.05)
@@ -218,7 +332,8 @@ def main(args: Optional[List[str]] = None) -> int:
         status = 0 if node.wait(executor) else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         status = 130
-    except (ValueError, RuntimeError, OSError) as exc:
+    except (ValueError, RuntimeError, OSError, ParameterException) as exc:
+        # Bad parameters (ParameterException is no ValueError), a refused trial: one line.
         logger = node.get_logger() if node is not None else rclpy.logging.get_logger('cdsm')
         logger.fatal(f'{exc}')
     finally:

@@ -99,20 +99,41 @@ class TrialLimits:
     def length_problem(self, lengths) -> Optional[str]:
         """Say why cable lengths cannot be commanded, or return None when they can.
 
+        The spool range is the actuator's own check
+        (:meth:`~cdsm_ros.actuation.spool.SpoolMapping.check_lengths`), so a trial that passes
+        here is never refused by the actuator for its range; then the model must accept it.
+
         Parameters
         ----------
         lengths : array-like, shape (n_motors,)
             Cable lengths [m].
         """
-        q = np.asarray(lengths, float)
-        lo, hi = self.length_min, self.length_max
-        for i, value in enumerate(q):
-            if not lo[i] <= value <= hi[i]:
-                return (f'cable length {value:.6g} m of {self.model.cable_names[i]} is outside '
-                        f'the spool range [{lo[i]:.6g}, {hi[i]:.6g}] m (motor angles '
-                        f'[{self.spool.angle_min[i]:.6g}, {self.spool.angle_max[i]:.6g}] rad)')
         try:
-            self.model.forward(q, backbone=False)
+            self.spool.check_lengths(lengths)
+        except ValueError as exc:          # LimitError
+            return f'{exc} (actuation.angle_min/max)'
+        return self._model_problem(np.asarray(lengths, float))
+
+    def angle_problem(self, angles) -> Optional[str]:
+        """Say why motor angles cannot be commanded, or return None when they can.
+
+        The actuator's check (:meth:`~cdsm_ros.actuation.spool.SpoolMapping.check_angles`),
+        then the model on the cable lengths the angles give.
+
+        Parameters
+        ----------
+        angles : array-like, shape (n_motors,)
+            Motor angles [rad].
+        """
+        try:
+            theta = self.spool.check_angles(angles)
+        except ValueError as exc:          # LimitError
+            return f'{exc} (actuation.angle_min/max)'
+        return self._model_problem(self.spool.angles_to_lengths(theta))
+
+    def _model_problem(self, lengths: np.ndarray) -> Optional[str]:
+        try:
+            self.model.forward(lengths, backbone=False)
         except ValueError as exc:
             return f'the model refuses it: {exc}'
         return None

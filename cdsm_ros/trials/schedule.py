@@ -73,6 +73,8 @@ class Schedule:
 
     Raises
     ------
+    ValueError
+        A start angle that is not finite (NaN, inf), naming the motor.
     TrialError
         A ramp that needs a motor faster than ``actuation.velocity_limit`` (when > 0), naming
         the step.
@@ -84,6 +86,12 @@ class Schedule:
         spool = limits.spool
         start = spool.zero_angle if start_angles is None else start_angles
         self.start_angles = np.asarray(start, float).reshape(spool.n_motors)
+        bad = np.flatnonzero(~np.isfinite(self.start_angles))
+        if bad.size:
+            i = int(bad[0])
+            value = float(self.start_angles[i])
+            raise ValueError(f'start angle of {spool.names[i]} is {value!r} rad: a ramp can '
+                             'start only from finite motor angles')
         self._begin: List[float] = []
         self._from: List[np.ndarray] = []
         t, prev = 0.0, self.start_angles

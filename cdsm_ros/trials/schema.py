@@ -216,14 +216,19 @@ class _Parser:
     def parse(self) -> List[Step]:
         once: List[Step] = []
         for i, raw in enumerate(self.steps, start=1):
-            once.extend(self._step(i, raw))
-            if len(once) * self.repeat > MAX_STEPS:
-                raise _Where(self.source, i).fail(
-                    'steps', f'{len(once) * self.repeat} explicit steps',
-                    f'at most {MAX_STEPS} in one trial')
+            once.extend(self._step(i, raw, len(once)))
         return once * self.repeat
 
-    def _step(self, i: int, raw: Any) -> List[Step]:
+    def _targets_of(self, where: _Where, key: str, value: Any) -> Tuple[str, Any, int]:
+        """Field, value and number of the targets a step makes, read before making any."""
+        if key in ('bending_sweep', 'circle', 'random') and isinstance(value, dict):
+            field, default, minimum = (('count', 10, 1) if key == 'random' else
+                                       ('points', 10 if key == 'bending_sweep' else 24, 2))
+            raw = value.get(field, default)
+            return f'{key}.{field}', raw, _count(where, f'{key}.{field}', raw, minimum)
+        return key, value, 1
+
+    def _step(self, i: int, raw: Any, before: int) -> List[Step]:
         where = _Where(self.source, i)
         if not isinstance(raw, dict):
             raise where.fail('step', raw, f'a mapping with one of {list(TARGET_KEYS)}')
@@ -242,6 +247,14 @@ class _Parser:
         if ramp + hold == 0:
             raise where.fail('hold_time', hold, 'ramp_time + hold_time must be > 0 s')
         repeat = _count(where, 'repeat', raw.get('repeat', 1), 1)
+        # Count before generating anything: a typo in points must not take minutes or GBs.
+        field, shown, n_targets = self._targets_of(where, key, raw[key])
+        total = (before + n_targets * repeat) * self.repeat
+        if total > MAX_STEPS:
+            raise where.fail(field, shown, f'at most {MAX_STEPS} explicit steps in one trial '
+                             f'(MAX_STEPS); with it the trial has {total} ({before} before this '
+                             f'step + {n_targets} targets x repeat {repeat}, all x trial repeat '
+                             f'{self.repeat})')
         # [(kind, values in SI, generated-by or None, value shown in refusals)]
         targets = getattr(self, '_' + key)(where, raw[key])
         steps = []
@@ -399,7 +412,7 @@ class _Parser:
         # Rejection sampling: uniform in the (shrunk) angle box, kept where the model agrees.
         for _ in range(100 * count):
             angles = mid + half * rng.uniform(-1.0, 1.0, spool.n_motors)
-            if self.limits.length_problem(spool.angles_to_lengths(angles)) is None:
+            if self.limits.angle_problem(angles) is None:
                 out.append((MOTOR_ANGLES, angles, 'random', angles.tolist()))
                 if len(out) == count:
                     return out
@@ -415,20 +428,15 @@ class _Parser:
         if label != f'step {where.step}':
             field = f'{field} ({label.split("(", 1)[1].rstrip(")")})'
         if kind == MOTOR_ANGLES:
-            angles = values
-            bad = np.flatnonzero((angles < spool.angle_min) | (angles > spool.angle_max))
-            if bad.size:
-                i = int(bad[0])
-                raise where.fail(field, shown, f'motor angle {angles[i]:.6g} rad of '
-                                 f'{spool.names[i]} is outside [{spool.angle_min[i]:.6g}, '
-                                 f'{spool.angle_max[i]:.6g}] rad (actuation.angle_min/max)')
-            lengths = spool.angles_to_lengths(angles)
+            angles, lengths = values, spool.angles_to_lengths(values)
+            problem = self.limits.angle_problem(angles)
         else:
-            lengths = values
-            angles = spool.lengths_to_angles(lengths)
-        problem = self.limits.length_problem(lengths)
+            angles, lengths = None, values
+            problem = self.limits.length_problem(lengths)
         if problem is not None:
             raise where.fail(field, shown, problem)
+        if angles is None:
+            angles = spool.check_lengths(lengths)     # the actuator's angles (on the limits)
         return np.asarray(angles, float), np.asarray(lengths, float)
 
 
