@@ -337,7 +337,9 @@ def test_close_waits_for_a_send_in_flight_and_idles_last(sim, channel):
     enabling.join(5.0)
     closing.join(5.0)
     assert b.closed
-    assert len(outcome) == 1 and isinstance(outcome[0], MotorBusError)
+    # enable() either sent all its frames before close() got the lock, or met the closed
+    # bus; in both orders close()'s IDLE frames are the last ones.
+    assert len(outcome) == 1 and (outcome[0] == 0 or isinstance(outcome[0], MotorBusError))
     # ... so its IDLE frames come after it: no drive is left in closed loop.
     wait_until(lambda: all(sim.motor(n).axis_state == AxisState.IDLE for n in IDS), 2.0,
                'every drive idle')

@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     from cdsm_ros.params_file import load_params
     from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
-    from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor, STARTUP_ERRORS
+    from cdsm_ros.ros.node_support import NodeThreadsExecutor, STARTUP_ERRORS
     from cdsm_ros.ros.paper_run import PaperTableRunner, play_table
 
     ros_args = ['--ros-args', '--params-file', args.params] if args.params else []
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         kinematics = next(n for n in nodes if n.get_name() == 'kinematics_node')
         runner = PaperTableRunner(kinematics.model.cable_names)
         nodes.append(runner)
-        executor = DrainingMultiThreadedExecutor()
+        executor = NodeThreadsExecutor()
         for node in nodes:
             executor.add_node(node)
 

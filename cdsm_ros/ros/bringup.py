@@ -1,4 +1,4 @@
-"""bringup: the whole suite in one process on a multi-threaded executor.
+"""bringup: the whole suite in one process, each node on its own executor thread.
 
 Nodes (each with its own name, all reading the same params file):
 
@@ -27,7 +27,7 @@ from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
 from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
-from cdsm_ros.ros.node_support import DrainingMultiThreadedExecutor, STARTUP_ERRORS
+from cdsm_ros.ros.node_support import NodeThreadsExecutor, STARTUP_ERRORS
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node')
@@ -103,7 +103,7 @@ def main(args: Optional[List[str]] = None) -> int:
     """Run the suite until Ctrl-C (``ros2 run cdsm_ros bringup``)."""
     rclpy.init(args=args)
     nodes: List[Node] = []
-    executor = DrainingMultiThreadedExecutor()
+    executor = NodeThreadsExecutor()
     try:
         nodes = create_nodes()
         for node in nodes:

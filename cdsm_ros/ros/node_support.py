@@ -6,16 +6,18 @@ with its unit and, for numbers, a range that ``ros2 param describe`` shows and r
 
 from __future__ import annotations
 
+import threading
 from typing import Callable, Optional, Sequence, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 import rclpy
+from rclpy.context import Context
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
-from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 
 _TYPES = {
     bool: ParameterType.PARAMETER_BOOL,
@@ -102,20 +104,72 @@ def declare(node: Node, name: str, default, description: str, *,
 STARTUP_ERRORS = (ValueError, RuntimeError, OSError, ParameterException)
 
 
-class DrainingMultiThreadedExecutor(MultiThreadedExecutor):
-    """A MultiThreadedExecutor whose ``shutdown`` waits for the callbacks still running.
+class NodeThreadsExecutor:
+    """Spin each node on its own SingleThreadedExecutor in its own thread.
 
-    rclpy 7.1.6's ``Executor.shutdown`` sets its shutdown flag and then tests the same flag
-    before waiting, so it destroys its guard conditions while callbacks submitted by the
-    last ``spin_once`` still run in the thread pool; they fail with "cannot use Destroyable
-    because destruction was requested". Call this after spinning has stopped: it lets the
-    pool finish first, then cleans up.
+    The suite's multi-threaded executor. Measured on this project's 2-core machine with the
+    four suite nodes in one process: rclpy's MultiThreadedExecutor ran the actuator's
+    100 Hz control timer at 26-46 Hz (motor_states), while one executor per node keeps it
+    at 100 Hz; and a slow callback of one node still cannot hold up another. The interface
+    is the part of ``rclpy.executors.Executor`` the suite uses.
     """
 
+    def __init__(self, context: Optional[Context] = None) -> None:
+        self._context = context or rclpy.get_default_context()
+        self._executors: list = []
+        self._threads: list = []
+        self._stop = threading.Event()
+        self._error: Optional[BaseException] = None
+
+    def add_node(self, node: Node) -> bool:
+        """Give ``node`` an executor of its own (started by the next spin call)."""
+        executor = SingleThreadedExecutor(context=self._context)
+        executor.add_node(node)
+        self._executors.append(executor)
+        return True
+
+    def _run(self, executor: Executor) -> None:
+        try:
+            while not self._stop.is_set() and self._context.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
+            pass
+        except BaseException as exc:  # noqa: B902 - a callback's error ends the suite
+            self._error = self._error or exc
+        finally:
+            self._stop.set()
+
+    def _start(self) -> None:
+        for executor in self._executors[len(self._threads):]:
+            thread = threading.Thread(target=self._run, args=(executor,), daemon=True,
+                                      name=f'executor-{len(self._threads)}')
+            self._threads.append(thread)
+            thread.start()
+
+    def _wait(self, done: Callable[[], bool]) -> None:
+        self._start()
+        while not done() and not self._stop.wait(0.05):
+            if not self._context.ok():
+                break
+        if self._error is not None:
+            raise self._error
+
+    def spin(self) -> None:
+        """Run until :meth:`shutdown`, a shutdown of the context, or a callback's error."""
+        self._wait(lambda: False)
+
+    def spin_until_future_complete(self, future: Future) -> None:
+        """Run until ``future`` is done (or as :meth:`spin` ends)."""
+        self._wait(future.done)
+
     def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
-        """Wait until the running callbacks have returned, then shut the executor down."""
-        self._executor.shutdown(wait=True)      # the thread pool of MultiThreadedExecutor
-        return super().shutdown(timeout_sec)
+        """Stop the threads, waiting for the callbacks in progress, and the executors."""
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout_sec)
+        for executor in self._executors:
+            executor.shutdown()
+        return not any(t.is_alive() for t in self._threads)
 
 
 def spin_node(node_factory: Callable[[], N], args: Optional[Sequence[str]] = None,
