@@ -57,7 +57,9 @@ def fresh(bus):
 
 
 def test_feedback_comes_back(sim, bus):
-    wait_until(lambda: fresh(bus), what='feedback of every motor')
+    # Fresh needs encoder frames (200 Hz); the state needs a heartbeat too (50 Hz).
+    wait_until(lambda: fresh(bus) and all(s.axis_state for s in bus.states()),
+               what='encoder feedback and a heartbeat of every motor')
     pos, vel = bus.positions()
     np.testing.assert_allclose(pos, [0.1, -0.2, 0.3], atol=1e-6)
     np.testing.assert_array_equal(vel, 0.0)
