@@ -76,9 +76,7 @@ def cable_length_box(params: Mapping[str, Any], n_cables: int
     if spool.n_motors != n_cables:
         raise ValueError(f'the spool mapping has {spool.n_motors} motor(s) but the robot has '
                          f'{n_cables} cable(s): one motor per cable is needed')
-    ends = spool.angles_to_lengths(np.stack([spool.angle_min, spool.angle_max]))
-    return (ends.min(axis=0), ends.max(axis=0),
-            'actuation.angle_min/max through the spool mapping')
+    return (*spool.length_range(), 'actuation.angle_min/max through the spool mapping')
 
 
 def compute_from_params(params: Mapping[str, Any],

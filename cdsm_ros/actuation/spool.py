@@ -139,6 +139,11 @@ class SpoolMapping:
         length = np.asarray(lengths, dtype=float)
         return self.zero_angle + (self.rest_length - length) / (self.winding_sign * self.radius)
 
+    def length_range(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Shortest and longest cable length the angle limits allow, each (n_motors,) [m]."""
+        ends = self.angles_to_lengths(np.stack([self.angle_min, self.angle_max]))
+        return ends.min(axis=0), ends.max(axis=0)
+
     def velocities_to_length_rates(self, velocities) -> np.ndarray:
         """Cable length rates [m/s] from motor velocities [rad/s], shape (..., n_motors)."""
         # + 0.0 turns -0.0 into 0.0 (a still motor should not print as '-0.0 m/s').
@@ -201,12 +206,12 @@ class SpoolMapping:
         if np.any(bad):
             idx = tuple(np.argwhere(bad)[0])
             i = idx[-1]
-            ends = self.angles_to_lengths(np.stack([self.angle_min, self.angle_max]))[:, i]
+            shortest, longest = self.length_range()
             raise LimitError(
                 f'cable length {float(length[idx])!r} m for {self.names[i]} needs the motor '
                 f'angle {float(theta[idx]):.9g} rad, outside [{float(self.angle_min[i])!r}, '
-                f'{float(self.angle_max[i])!r}] rad (lengths [{float(ends.min())!r}, '
-                f'{float(ends.max())!r}] m)')
+                f'{float(self.angle_max[i])!r}] rad (lengths [{float(shortest[i])!r}, '
+                f'{float(longest[i])!r}] m)')
         return np.clip(theta, self.angle_min, self.angle_max)
 
     def rezeroed(self, angles) -> 'SpoolMapping':

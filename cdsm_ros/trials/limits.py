@@ -57,14 +57,12 @@ class TrialLimits:
     @property
     def length_min(self) -> np.ndarray:
         """Shortest cable length the spool range allows, per cable [m], shape (n_motors,)."""
-        ends = self.spool.angles_to_lengths(np.stack([self.spool.angle_min, self.spool.angle_max]))
-        return ends.min(axis=0)
+        return self.spool.length_range()[0]
 
     @property
     def length_max(self) -> np.ndarray:
         """Longest cable length the spool range allows, per cable [m], shape (n_motors,)."""
-        ends = self.spool.angles_to_lengths(np.stack([self.spool.angle_min, self.spool.angle_max]))
-        return ends.max(axis=0)
+        return self.spool.length_range()[1]
 
     def rest_arc_lengths(self) -> np.ndarray:
         """Arc length of each section with every cable at its rest length [m], (n_sections,)."""
