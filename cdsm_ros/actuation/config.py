@@ -183,15 +183,16 @@ class ActuationConfig:
 
     @classmethod
     def from_yaml(cls, path: Union[str, Path], node: str = '/**') -> 'ActuationConfig':
-        """Read the ``actuation:`` block of a ROS params file (``/**: ros__parameters:``)."""
-        import yaml
-        with open(path, encoding='utf-8') as f:
-            data = yaml.safe_load(f) or {}
-        try:
-            block = data[node]['ros__parameters'].get('actuation', {})
-        except (KeyError, TypeError, AttributeError):
-            raise ConfigError(f'{path}: no {node}/ros__parameters section') from None
-        return cls.from_params(block)
+        """Read the ``actuation.*`` parameters a node gets from a ROS params file.
+
+        Raises
+        ------
+        ParamsFileError, ConfigError
+            (ValueErrors) A file that cannot be read, or bad values (named).
+        """
+        from cdsm_ros.params_file import load_params
+        params = load_params(path, node)
+        return cls.from_params({k: v for k, v in params.items() if k.startswith(PREFIX)})
 
     def to_params(self) -> Dict[str, Any]:
         """Plain dict of the parameters (lists for arrays), the inverse of from_params."""
@@ -200,7 +201,6 @@ class ActuationConfig:
             if f.init:
                 value = getattr(self, f.name)
                 out[f.name] = list(value) if isinstance(value, tuple) else value
-        out['winding_sign'] = [float(v) for v in self.winding_sign]
         return out
 
     def bus_load(self) -> BusLoad:
