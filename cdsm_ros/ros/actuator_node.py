@@ -38,9 +38,10 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from cdsm_ros import topics
-from cdsm_ros.actuation.config import ActuationConfig, PREFIX, RANGES, SPEC
+from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.ros.node_support import declare, spin_node
+from cdsm_ros.ros.parameters import declare_actuation_parameters
 
 DEFAULT_CABLE_NAMES = ['cable_1', 'cable_2', 'cable_3']
 
@@ -75,11 +76,7 @@ class ActuatorNode(Node):
             raise
 
     def _setup(self) -> None:
-        params = {}
-        for name, (default, description) in SPEC.items():
-            lo, hi = RANGES.get(name, (None, None))
-            params[name] = declare(self, PREFIX + name, default, description,
-                                   minimum=lo, maximum=hi, read_only=True)
+        params = declare_actuation_parameters(self)
         self.cable_names = list(declare(
             self, 'robot.cable_names', DEFAULT_CABLE_NAMES,
             'cable names in sensor_msgs/JointState, one per motor, same order', read_only=True))

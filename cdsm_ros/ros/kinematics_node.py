@@ -23,32 +23,13 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from cdsm_ros import topics
-from cdsm_ros.kinematics.model import ROBOT_DEFAULTS, RobotModel
+from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_msg
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
 from cdsm_ros.ros.node_support import declare, spin_node
+from cdsm_ros.ros.parameters import declare_robot_parameters
 
 WARN_PERIOD = 2.0   # s between repeated warnings about refused input
-
-ROBOT_DESCRIPTIONS = {
-    'robot.section_count': ('number of constant-curvature sections', 1, 64),
-    'robot.cable_offset': ('distance d of the cables from the backbone, one per section [m]',
-                           0.0, None),
-    'robot.cable_angles': ('angle of each cable around the backbone from the base x axis, '
-                           'three per section, section-major [rad]', None, None),
-    'robot.cable_names': ('names of the cables in cable_lengths (JointState), section-major',
-                          None, None),
-    'robot.backbone_samples': ('poses per section in the backbone path', 1, 10000),
-}
-
-
-def declare_robot_parameters(node: Node) -> Dict[str, object]:
-    """Declare the ``robot.*`` parameters on ``node`` and return their values."""
-    values = {}
-    for name, default in ROBOT_DEFAULTS.items():
-        text, lo, hi = ROBOT_DESCRIPTIONS[name]
-        values[name] = declare(node, name, default, text, minimum=lo, maximum=hi)
-    return values
 
 
 class KinematicsNode(Node):

@@ -12,9 +12,10 @@ from typing import List, Optional
 
 from rclpy.node import Node
 
-from cdsm_ros.actuation.config import PREFIX, RANGES, SPEC
+from cdsm_ros.actuation.config import PREFIX
 from cdsm_ros.actuation.sim import MotorSimulator
-from cdsm_ros.ros.node_support import declare, spin_node
+from cdsm_ros.ros.node_support import spin_node
+from cdsm_ros.ros.parameters import declare_actuation_parameters
 
 _USED = ('interface', 'channel', 'node_ids', 'encoder_rate', 'heartbeat_rate',
          'velocity_limit', 'accel_limit')
@@ -35,12 +36,8 @@ class MotorSimNode(Node):
         super().__init__(node_name, **kwargs)
         self.simulator = None
         try:
-            p = {}
-            for name in _USED:
-                default, description = SPEC[name]
-                lo, hi = RANGES.get(name, (None, None))
-                p[name] = declare(self, PREFIX + name, default, description, read_only=True,
-                                  minimum=lo, maximum=hi)
+            p = {k[len(PREFIX):]: v
+                 for k, v in declare_actuation_parameters(self, _USED).items()}
             self.simulator = MotorSimulator(
                 list(p['node_ids']), interface=p['interface'], channel=p['channel'],
                 encoder_rate=p['encoder_rate'], heartbeat_rate=p['heartbeat_rate'],

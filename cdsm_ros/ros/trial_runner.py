@@ -32,16 +32,13 @@ from typing import Callable, Dict, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from cdsm_ros.actuation.config import SPEC as ACTUATION_SPEC
-from cdsm_ros.kinematics.model import ROBOT_DEFAULTS
-from cdsm_ros.ros.kinematics_node import ROBOT_DESCRIPTIONS
-from cdsm_ros.ros.node_support import declare
+from cdsm_ros.ros.node_support import declare, STARTUP_ERRORS
+from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, MOTOR_STATES
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
 from cdsm_ros.trials import Trial, TrialError, TrialLimits
@@ -106,15 +103,8 @@ class TrialRunner(Node):
         self.min_subscribers = declare(self, 'min_subscribers', 1, 'subscribers each command '
                                        'topic needs before the trial starts', minimum=0,
                                        maximum=100)
-        params = {}
-        for name in LIMIT_PARAMS:
-            default, description = ACTUATION_SPEC[name]
-            params['actuation.' + name] = declare(self, 'actuation.' + name, default,
-                                                  description, read_only=True)
-        for name, default in ROBOT_DEFAULTS.items():
-            text, lo, hi = ROBOT_DESCRIPTIONS[name]
-            params[name] = declare(self, name, default, text, minimum=lo, maximum=hi,
-                                   read_only=True)
+        params = declare_actuation_parameters(self, LIMIT_PARAMS)
+        params.update(declare_robot_parameters(self, read_only=True))
         self.limits = TrialLimits.from_params(params)
         if trial is None:
             if not trial_file:
@@ -332,7 +322,7 @@ def main(args: Optional[List[str]] = None) -> int:
         status = 0 if node.wait(executor) else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         status = 130
-    except (ValueError, RuntimeError, OSError, ParameterException) as exc:
+    except STARTUP_ERRORS as exc:
         # Bad parameters (ParameterException is no ValueError), a refused trial: one line.
         logger = node.get_logger() if node is not None else rclpy.logging.get_logger('cdsm')
         logger.fatal(f'{exc}')

@@ -27,11 +27,10 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from cdsm_ros import topics
-from cdsm_ros.actuation.config import SPEC as ACTUATION_SPEC
 from cdsm_ros.kinematics.workspace import WorkspaceResult
 from cdsm_ros.ros.conversions import point_cloud
-from cdsm_ros.ros.kinematics_node import declare_robot_parameters
 from cdsm_ros.ros.node_support import declare, spin_node
+from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.workspace_setup import compute_from_params, SPOOL_PARAMS, WORKSPACE_SPEC
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -66,9 +65,7 @@ class WorkspaceNode(Node):
         self._params: Dict[str, object] = declare_robot_parameters(self)
         for name, (default, text, lo, hi) in WORKSPACE_SPEC.items():
             self._params[name] = declare(self, name, default, text, minimum=lo, maximum=hi)
-        for key in SPOOL_PARAMS:
-            default, text = ACTUATION_SPEC[key]
-            self._params[f'actuation.{key}'] = declare(self, f'actuation.{key}', default, text)
+        self._params.update(declare_actuation_parameters(self, SPOOL_PARAMS, read_only=False))
         self._params['base_frame'] = declare(self, 'base_frame', 'cdsm_base',
                                              'frame id of the manipulator base')
         self._pub_points = self.create_publisher(PointCloud2, topics.WORKSPACE_POINTS, LATCHED)
