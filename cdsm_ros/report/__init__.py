@@ -80,12 +80,13 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
     track, track_series = tracking(named, cmds, limits)
     windows = holds(cmds, bag.duration, min_hold)
     shapes = hold_shapes(bag, named, windows, limits)
+    tip = tip_positions(named, limits)      # once: from cable_lengths it runs the model
     summary: Dict[str, Any] = {
         'bag': str(bag.path), 'storage': bag.storage, 'start_time_ns': bag.start_ns,
         'duration_s': bag.duration,
         'message_count': int(sum(len(t.times) for t in bag.topics.values())),
         'topics': {t: topic_stats(tables[t]) for t in sorted(tables)},
-        'tracking': track, 'tip': tip_summary(named, limits),
+        'tracking': track, 'tip': tip_summary(tip),
         'holds': [{'begin_s': h['begin'], 'end_s': h['end'],
                    'commanded_angles_rad': [float(v) for v in w[2]],
                    'measured_lengths_m': None if h['lengths'] is None
@@ -96,15 +97,16 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
         'plots': {}, 'plots_skipped': {},
     }
     report.summary = summary
-    _plots(report, named, cmds, track_series, shapes, limits)
+    _plots(report, named, cmds, track_series, shapes, tip, limits)
     summary['plots'] = plots.written(report.plots)
     (out / 'summary.json').write_text(json.dumps(summary, indent=2, allow_nan=False) + '\n')
     return report
 
 
-def _plots(report: Report, named, cmds, track_series, shapes, limits: TrialLimits) -> None:
+def _plots(report: Report, named, cmds, track_series, shapes, tip,
+           limits: TrialLimits) -> None:
     out, skipped = report.output, report.summary['plots_skipped']
-    _, xyz, source = tip_positions(named, limits)
+    _, xyz, source = tip
     if xyz is not None:
         report.plots['tip_trajectory'] = plots.tip_trajectory(
             out / 'tip_trajectory.png', xyz, source)

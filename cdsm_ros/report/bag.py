@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple, Union
+from typing import Any, Dict, List, Optional, Union
 
 from rosbags.highlevel import AnyReader
 import yaml
@@ -122,8 +122,3 @@ def header_stamp(msg: Any) -> Optional[int]:
     if header is None:
         return None
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
-def first_last(times: List[int]) -> Tuple[float, float]:
-    """First and last of ``times`` in seconds."""
-    return times[0] * 1e-9, times[-1] * 1e-9

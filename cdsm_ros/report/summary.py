@@ -151,9 +151,10 @@ def tip_positions(tables: Dict[str, Table],
     return None, None, 'none'
 
 
-def tip_summary(tables: Dict[str, Table], limits: TrialLimits) -> Optional[Dict[str, Any]]:
-    """Path length, reach and bounds of the tip."""
-    _, xyz, source = tip_positions(tables, limits)
+def tip_summary(tip: Tuple[Optional[np.ndarray], Optional[np.ndarray], str]
+                ) -> Optional[Dict[str, Any]]:
+    """Path length, reach and bounds of the tip, from :func:`tip_positions`' result."""
+    _, xyz, source = tip
     if xyz is None:
         return None
     steps = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
@@ -192,15 +193,16 @@ def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLi
     path_topic = bag.find(BACKBONE)
     cables = tables.get(CABLE_LENGTHS)
     names = list(limits.model.cable_names)
+    q_all = cables.matrix('position.', names) if cables is not None and len(cables) else None
     out = []
     for t0, t1, _ in windows:
         entry: Dict[str, Any] = {'begin': t0, 'end': t1, 'lengths': None, 'backbone': None,
                                  'source': None}
-        if cables is not None and len(cables):
+        if q_all is not None:
             t = cables.columns['time']
             inside = np.flatnonzero((t >= t0) & (t <= t1))
             if inside.size:
-                q = cables.matrix('position.', names)[inside[-1]]
+                q = q_all[inside[-1]]
                 if np.all(np.isfinite(q)):
                     entry['lengths'] = q
         if path_topic is not None and path_topic.times:
