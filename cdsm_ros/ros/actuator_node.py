@@ -130,11 +130,15 @@ class ActuatorNode(Node):
         """Last valid target motor angles [rad], shape (n_motors,), or None (hold)."""
         return None if self._target is None else self._target.copy()
 
-    def _health(self):
-        """Return the names of the stale and of the faulted motors."""
-        now = time.monotonic()
+    def _health(self, states=None, now: Optional[float] = None):
+        """Return the names of the stale and of the faulted motors (of ``states``, at ``now``).
+
+        Without arguments: a fresh snapshot of the bus, now.
+        """
+        now = time.monotonic() if now is None else now
+        states = self.bus.states() if states is None else states
         stale, faulted = [], []
-        for name, s in zip(self.motor_names, self.bus.states()):
+        for name, s in zip(self.motor_names, states):
             if s.is_stale(self.bus.feedback_timeout, now):
                 stale.append(name)
             elif s.faulted:
@@ -196,7 +200,8 @@ class ActuatorNode(Node):
             msg.position = [float(states[i].position) for i in fresh]
             msg.velocity = [float(states[i].velocity) for i in fresh]
             self._motor_pub.publish(msg)
-        stale, faulted = self._health()
+        # The same snapshot as motor_states: cable lengths come from states judged healthy.
+        stale, faulted = self._health(states, now)
         if stale or faulted:
             self._was_unhealthy = True
             self.get_logger().warning(
