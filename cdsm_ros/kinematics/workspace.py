@@ -148,10 +148,14 @@ def convex_hull(points: np.ndarray) -> Tuple[float, np.ndarray]:
     return float(hull.volume), points[hull.simplices]
 
 
-def voxel_volume(points: np.ndarray, voxel_size: float) -> Dict[str, object]:
-    """Occupied voxels of edge ``voxel_size`` [m] and their total volume [m^3]."""
+def _check_voxel_size(voxel_size: float) -> None:
     if not (np.isfinite(voxel_size) and voxel_size > 0):
         raise ValueError(f'voxel_size = {voxel_size!r} m is not allowed: it must be > 0')
+
+
+def voxel_volume(points: np.ndarray, voxel_size: float) -> Dict[str, object]:
+    """Occupied voxels of edge ``voxel_size`` [m] and their total volume [m^3]."""
+    _check_voxel_size(voxel_size)
     cells = np.floor(points / voxel_size).astype(np.int64)
     occupied = int(np.unique(cells, axis=0).shape[0]) if cells.size else 0
     return {'voxel_size': float(voxel_size), 'occupied': occupied,
@@ -194,8 +198,7 @@ def compute_workspace(model: RobotModel, lower, upper, *, samples: int = 200_000
     """
     start = time.perf_counter()
     lo, hi = _check_ranges(lower, upper, model.geometry.n_cables)
-    if not (np.isfinite(voxel_size) and voxel_size > 0):
-        raise ValueError(f'voxel_size = {voxel_size!r} m is not allowed: it must be > 0')
+    _check_voxel_size(voxel_size)       # before the sampling, not after it
     lengths = sample_actuator_box(lo, hi, samples, seed, boundary_grid)
     total = lengths.shape[0]
     tips = []
