@@ -262,7 +262,7 @@ class MotorSimulator:
         try:
             while (msg := self.bus.recv(timeout=0.0)) is not None:
                 with self._lock:
-                    self._handle(msg, time.monotonic())
+                    self._guarded(self._handle, msg, time.monotonic())
         except (can.CanError, OSError):
             pass
 
