@@ -30,7 +30,12 @@
       simulate: false                  # real drives on the bus
       enable_on_start: false           # drives stay idle until `ros2 service call ~/enable`
       control_rate: 100.0              # Hz, setpoint send rate
-      feedback_timeout: 0.5            # s, a motor silent for longer is stale
+      # safety: a drive that faults, reports a state other than the commanded one, or sends
+      # no encoder frame (feedback_timeout) or no heartbeat (heartbeat_timeout) for longer
+      # puts the whole robot in its safe state; recovery: ~/clear_errors, then ~/enable
+      feedback_timeout: 0.5            # s, longest silence of a drive's encoder frames
+      heartbeat_timeout: 0.5           # s, longest silence of a drive's heartbeats
+      on_fault: idle                   # safe state: idle (all drives) | hold (healthy ones hold)
       # spool mapping: L = rest_length - winding_sign * spool_radius * (angle - zero_angle)
       spool_radius: [0.010, 0.010, 0.010]  # m
       winding_sign: [1.0, 1.0, 1.0]    # +1: a positive angle winds the cable (shortens it)

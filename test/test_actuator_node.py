@@ -292,10 +292,36 @@ def test_zero_takes_the_current_positions_as_rest_lengths(rig):
     assert res.success and 'motor_1=1.0' in res.message
     rig.wait_lengths([0.085] * 3, what='rest lengths after zeroing')
     assert np.allclose(rig.node.spool.zero_angle, [1.0, -0.5, 0.25], atol=1e-6)
-    assert np.allclose(rig.node.spool.angle_max, [3.0, 1.5, 2.25], atol=1e-6)
+    assert np.allclose(rig.node.spool.angle_max, [2.0, 2.0, 2.0])     # absolute limits
+    assert 'do not move' in res.message
     rig.publish('cable_length_commands', [0.080, 0.085, 0.085])
     rig.wait_lengths([0.080, 0.085, 0.085])
     assert np.allclose(rig.sim_positions(), [1.5, -0.5, 0.25], atol=1e-6)
+
+
+def test_zero_six_times_at_the_limit_cannot_wind_past_it(rig):
+    """The safety issue's attack: it used to reach about 12 rad against angle_max 2.0."""
+    for _ in range(6):
+        lo, hi = rig.node.spool.angle_range()
+        rig.publish('motor_commands', hi)
+        rig.ros.spin_until(lambda: np.allclose(rig.sim_positions(), hi, atol=1e-6),
+                           what='the drives at the top of the allowed range')
+        rig.ros.spin_until(lambda: not rig.node.bus.stale(), what='fresh feedback')
+        assert rig.call('zero').success
+    assert np.all(rig.sim_positions() <= 2.0 + 1e-6)
+    rig.publish('motor_commands', [2.5, 0.0, 0.0])
+    rig.ros.spin_until(lambda: rig.node.refused_commands >= 1, what='the refusal')
+    assert 'outside the allowed range' in rig.node.last_refusal
+
+
+def test_zero_is_refused_outside_the_limits(rig):
+    rig.ros.spin_until(lambda: rig.cables)
+    assert rig.call('enable', False).success
+    rig.sim.set_position(2, 2.5)          # an idle motor turned by hand past its limit
+    rig.ros.spin_until(lambda: abs(rig.node.bus.state(2).position - 2.5) < 1e-6)
+    res = rig.call('zero')
+    assert not res.success and 'motor_2 is at 2.5 rad' in res.message
+    assert np.allclose(rig.node.spool.zero_angle, 0.0)
 
 
 def test_zero_is_refused_with_a_stale_motor(rig):
@@ -389,27 +415,18 @@ def test_motor_sim_node_answers_on_its_channel(ros):
 
 # --- review findings: each test failed before its fix ----------------------------------------
 
-def test_drives_without_encoder_feedback_never_give_cable_lengths(ros):
-    """Heartbeats alone (encoder_rate 0): no position, so no cable lengths, and ~/zero says so."""
-    channel = f'test-{uuid.uuid4().hex}'
-    node = ros.add(MotorSimNode(context=ros.context, parameter_overrides=overrides({
-        'actuation.channel': channel, 'actuation.encoder_rate': 0.0,
-        'actuation.heartbeat_rate': 50.0})))
-    actuator = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides({
-        **FAST, 'actuation.channel': channel, 'actuation.simulate': False,
-        'actuation.encoder_rate': 0.0})))
-    probe = ros.node('nofeedback_probe')
-    cables, diags = [], []
-    probe.create_subscription(JointState, 'cable_lengths', cables.append, 10)
-    probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
-    ros.spin_until(lambda: all(s.axis_state for s in actuator.bus.states()), what='heartbeats')
-    ros.spin_until(lambda: len(diags) >= 3, what='diagnostics')
-    assert cables == []
-    assert actuator.bus.stale() == [1, 2, 3]
-    client = probe.create_client(Trigger, f'/{actuator.get_name()}/zero')
-    res = ros.call(client, Trigger.Request())
-    assert not res.success and 'no fresh position' in res.message
-    assert node.simulator is not None
+def test_drives_without_encoder_feedback_never_give_cable_lengths(rig):
+    """Heartbeats alone (encoder frames muted): no position, so no cable lengths, no zero."""
+    rig.ros.spin_until(lambda: rig.cables)
+    for n in (1, 2, 3):
+        rig.sim.mute(n, encoders=True)
+    rig.ros.spin_until(lambda: rig.node.bus.stale() == [1, 2, 3], what='stale encoders')
+    rig.ros.spin_for(0.1)
+    rig.cables.clear()
+    rig.ros.spin_for(0.3)
+    assert rig.cables == []
+    res = rig.call('zero')
+    assert not res.success and 'no encoder frame' in res.message
 
 
 def test_a_command_does_not_send_frames_itself(rig):

@@ -94,16 +94,59 @@ def test_check_lengths_returns_angles_and_names_length():
         m.check_lengths([0.2, 0.09, 0.08])
 
 
-def test_rezeroed_makes_current_lengths_rest_lengths_and_moves_limits():
+def test_rezeroed_makes_current_lengths_rest_lengths_and_keeps_the_limits():
     m = mapping()
     now = np.array([1.0, -0.5, 0.5])
     z = m.rezeroed(now)
     assert_allclose(z.angles_to_lengths(now), m.rest_length)
     assert_allclose(z.zero_angle, now)
-    assert_allclose(z.angle_max - z.angle_min, m.angle_max - m.angle_min)
-    assert_allclose(z.angle_min - m.angle_min, now - m.zero_angle)
+    assert_allclose(z.angle_min, m.angle_min)
+    assert_allclose(z.angle_max, m.angle_max)
+    assert_allclose(z.length_min, m.length_min)
+    assert_allclose(z.length_max, m.length_max)
     with pytest.raises(LimitError):
         m.rezeroed([0.0, float('nan'), 0.0])
+
+
+def test_zeroing_six_times_near_the_limit_never_winds_past_it():
+    # The attack of the safety issue: command near the limit, zero, repeat. It used to wind
+    # a motor to about 12 rad against angle_max 2.0.
+    m = SpoolMapping.uniform(3, 0.01, 0.085, 2.0)
+    shortest, longest = m.length_range()
+    angles = np.zeros(3)
+    for _ in range(6):
+        lo, hi = m.angle_range()
+        angles = m.check_angles(hi)             # as far as allowed
+        m = m.rezeroed(angles)
+    assert np.all(angles <= 2.0 + 1e-12)
+    with pytest.raises(LimitError, match='outside the allowed range'):
+        m.check_angles([2.1, 0.0, 0.0])
+    with pytest.raises(LimitError):
+        m.check_lengths([shortest[0] - 1e-4, 0.085, 0.085])
+
+
+def test_a_zero_outside_the_limits_is_refused():
+    m = SpoolMapping.uniform(3, 0.01, 0.085, 2.0)
+    with pytest.raises(LimitError, match=r'motor_2 is at 2\.5 rad .* move it back inside'):
+        m.rezeroed([0.0, 2.5, 0.0])       # an idle motor turned by hand past its limit
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(hnp.arrays(float, 3, elements=st.floats(0.0, 1.0)), min_size=1, max_size=8),
+       hnp.arrays(float, 3, elements=st.floats(-10.0, 10.0)))
+def test_no_sequence_of_zeros_moves_an_absolute_limit(fractions, command):
+    m0 = mapping()
+    m = m0
+    for f in fractions:
+        lo, hi = m.angle_range()
+        m = m.rezeroed(lo + f * (hi - lo))
+    try:
+        theta = m.check_angles(command)
+    except LimitError:
+        return
+    assert np.all(theta >= m0.angle_min - 1e-9) and np.all(theta <= m0.angle_max + 1e-9)
+    lengths = m.angles_to_lengths(theta)
+    assert np.all(lengths >= m0.length_min - 1e-12) and np.all(lengths <= m0.length_max + 1e-12)
 
 
 @pytest.mark.parametrize('change, match', [

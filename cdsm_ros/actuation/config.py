@@ -12,14 +12,16 @@ from dataclasses import dataclass, field, fields
 import logging
 import math
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Tuple, Union
+from typing import Any, Callable, Dict, Mapping, Optional, Tuple, Union
 
 import can
 
 from cdsm_ros.actuation.bus_load import BusLoad, check_bus_load
+from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, MotorController
 from cdsm_ros.actuation.errors import ConfigError
 from cdsm_ros.actuation.motor_bus import MotorBus
 from cdsm_ros.actuation.protocols import available_protocols
+from cdsm_ros.actuation.safety import OnFault
 from cdsm_ros.actuation.sim import MotorSimulator
 from cdsm_ros.actuation.spool import SpoolMapping
 
@@ -39,7 +41,12 @@ SPEC: Dict[str, Tuple[Any, str]] = {
     'simulate': (True, 'run the motor simulator in this process on interface/channel'),
     'enable_on_start': (True, 'closed loop at start (false: wait for ~/enable)'),
     'control_rate': (100.0, 'setpoint send and state publish rate [Hz]'),
-    'feedback_timeout': (0.5, 'a motor silent for longer is stale [s]'),
+    'feedback_timeout': (0.5, 'a motor without an encoder frame for longer is stale, and '
+                         'the robot goes safe [s]'),
+    'heartbeat_timeout': (0.5, 'a motor without a heartbeat (its state and errors) for longer '
+                          'is stale, and the robot goes safe [s]'),
+    'on_fault': ('idle', 'safe state on any drive fault, silence or wrong state: idle (every '
+                 'drive idle) | hold (healthy drives hold their position, the others idle)'),
     'spool_radius': ([0.010, 0.010, 0.010], 'spool radius per motor [m], > 0'),
     'winding_sign': ([1.0, 1.0, 1.0], '+1: a positive angle winds the cable (shortens it), or -1'),
     'rest_length': ([0.085, 0.085, 0.085], 'cable length at the zero angle [m]'),
@@ -61,7 +68,8 @@ DEFAULTS: Dict[str, Any] = {k: v[0] for k, v in SPEC.items()}
 #: Allowed (min, max) of the numeric parameters, for the nodes' descriptors.
 RANGES = {
     'bitrate': (1, 8000000), 'control_rate': (0.1, 1000.0), 'feedback_timeout': (0.001, 60.0),
-    'encoder_rate': (0.0, 1000.0), 'heartbeat_rate': (0.0, 1000.0),
+    'heartbeat_timeout': (0.001, 60.0), 'encoder_rate': (0.1, 1000.0),
+    'heartbeat_rate': (0.1, 1000.0),
     'max_bus_load': (0.01, 1.0), 'velocity_limit': (0.0, 1.0e4), 'current_limit': (0.0, 1.0e3),
     'accel_limit': (0.001, 1.0e6), 'send_timeout': (0.0001, 1.0),
     'diagnostics_period': (0.01, 60.0),
@@ -92,6 +100,8 @@ class ActuationConfig:
     enable_on_start: bool = DEFAULTS['enable_on_start']
     control_rate: float = DEFAULTS['control_rate']
     feedback_timeout: float = DEFAULTS['feedback_timeout']
+    heartbeat_timeout: float = DEFAULTS['heartbeat_timeout']
+    on_fault: str = DEFAULTS['on_fault']
     spool_radius: Tuple[float, ...] = tuple(DEFAULTS['spool_radius'])
     winding_sign: Tuple[float, ...] = tuple(DEFAULTS['winding_sign'])
     rest_length: Tuple[float, ...] = tuple(DEFAULTS['rest_length'])
@@ -139,18 +149,28 @@ class ActuationConfig:
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f'actuation.{name} must be true or false')
         set_(self, 'bitrate', int(self.bitrate))
-        positive = ('bitrate', 'control_rate', 'feedback_timeout', 'max_bus_load',
-                    'accel_limit', 'send_timeout', 'diagnostics_period')
-        for name in positive + ('encoder_rate', 'heartbeat_rate', 'velocity_limit',
-                                'current_limit'):
+        OnFault.parse(self.on_fault)
+        positive = ('bitrate', 'control_rate', 'feedback_timeout', 'heartbeat_timeout',
+                    'max_bus_load', 'accel_limit', 'send_timeout', 'diagnostics_period',
+                    'encoder_rate', 'heartbeat_rate')
+        for name in positive + ('velocity_limit', 'current_limit'):
             value = float(getattr(self, name))
             if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
                 op = '>' if name in positive else '>='
                 raise ConfigError(f'actuation.{name} must be finite and {op} 0, got {value}')
         if self.max_bus_load > 1.0:
             raise ConfigError(f'actuation.max_bus_load must be <= 1, got {self.max_bus_load}')
-        if self.simulate and self.encoder_rate == 0:
-            raise ConfigError('actuation.encoder_rate must be > 0 Hz with simulate: true')
+        # The safety policy judges each drive on its heartbeats and its encoder frames: a
+        # timeout shorter than two of their periods would make the robot safe on one late
+        # frame.
+        for rate, timeout in (('encoder_rate', 'feedback_timeout'),
+                              ('heartbeat_rate', 'heartbeat_timeout')):
+            period = 1.0 / getattr(self, rate)
+            if getattr(self, timeout) < 2.0 * period:
+                raise ConfigError(
+                    f'actuation.{timeout} = {getattr(self, timeout)!r} s is shorter than two '
+                    f'periods of actuation.{rate} = {getattr(self, rate)!r} Hz '
+                    f'({2.0 * period:.6g} s): raise the timeout or the rate')
         set_(self, 'spool', SpoolMapping(
             radius=self.spool_radius, winding_sign=self.winding_sign,
             rest_length=self.rest_length, zero_angle=self.zero_angle,
@@ -208,32 +228,45 @@ class ActuationConfig:
         return check_bus_load(self.n_motors, self.control_rate, self.encoder_rate,
                               self.heartbeat_rate, self.bitrate, self.max_bus_load)
 
-    def build(self, bus: Optional[can.BusABC] = None) -> 'ActuationStack':
+    def build(self, bus: Optional[can.BusABC] = None,
+              on_change: Optional[Callable[[ControllerStatus], None]] = None
+              ) -> 'ActuationStack':
         """Open everything: bus load check, simulator (if ``simulate``), motor bus.
 
         Parameters
         ----------
         bus : can.BusABC, optional
             Use this bus for the motors instead of opening ``interface``/``channel``.
+        on_change : callable, optional
+            Called with each new state of the robot (the control loop's safety decisions).
 
         Raises
         ------
         BusLoadError, ConfigError, MotorBusError
         """
-        return ActuationStack(self, bus=bus)
+        return ActuationStack(self, bus=bus, on_change=on_change)
 
 
 class ActuationStack:
-    """Simulator (optional), motor bus and spool mapping of one configuration.
+    """Simulator (optional), motor bus, spool mapping and control loop of one configuration.
 
-    Use :meth:`ActuationConfig.build`. ``close()`` makes the motors idle, then stops the
-    simulator; it is safe to call twice.
+    Use :meth:`ActuationConfig.build`. ``close()`` stops the control loop, makes the motors
+    idle, then stops the simulator; it is safe to call twice.
+
+    Parameters
+    ----------
+    config : ActuationConfig
+        The configuration.
+    bus : can.BusABC, optional
+        Use this bus for the motors instead of opening ``interface``/``channel``.
+    on_change : callable, optional
+        Passed to :class:`~cdsm_ros.actuation.controller.MotorController`.
     """
 
-    def __init__(self, config: ActuationConfig, bus: Optional[can.BusABC] = None):
+    def __init__(self, config: ActuationConfig, bus: Optional[can.BusABC] = None,
+                 on_change: Optional[Callable[[ControllerStatus], None]] = None):
         self.config = config
         self.load = config.bus_load()
-        self.spool = config.spool
         self.simulator: Optional[MotorSimulator] = None
         if config.simulate:
             # Started first, so the drives listen before the host sends its first command.
@@ -248,26 +281,33 @@ class ActuationStack:
                 config.node_ids, bus=bus, interface=config.interface, channel=config.channel,
                 bitrate=config.bitrate if config.interface != 'virtual' else None,
                 protocol=config.protocol, feedback_timeout=config.feedback_timeout,
+                heartbeat_timeout=config.heartbeat_timeout,
                 send_timeout=config.send_timeout, bus_kwargs=kwargs)
         except Exception:
             if self.simulator is not None:
                 self.simulator.close()
             raise
+        self.controller = MotorController(
+            self.bus, config.spool, rate=config.control_rate,
+            on_fault=OnFault.parse(config.on_fault), velocity_limit=config.velocity_limit,
+            current_limit=config.current_limit, on_change=on_change)
+        self.controller.start()
         _log.info('actuation: %d motors, bus load %s', config.n_motors, self.load.summary())
         if config.enable_on_start:
-            self.enable()
+            try:
+                self.controller.enable()
+            except CommandRefused as exc:
+                _log.error('actuation.enable_on_start: %s', exc)
 
-    def enable(self) -> int:
-        """Send the limits (if configured) and closed loop to every motor; failures."""
-        failures = 0
-        if self.config.velocity_limit > 0:
-            failures += self.bus.set_limits(self.config.velocity_limit,
-                                            self.config.current_limit)
-        return failures + self.bus.enable()
+    @property
+    def spool(self) -> SpoolMapping:
+        """The active spool mapping (``~/zero`` replaces it)."""
+        return self.controller.spool
 
     def close(self) -> None:
-        """Motors idle, receive thread stopped, simulator stopped (idempotent)."""
+        """Control loop stopped, motors idle, receive thread stopped, simulator stopped."""
         try:
+            self.controller.close()
             self.bus.close()
         finally:
             if self.simulator is not None:

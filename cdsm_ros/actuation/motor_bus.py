@@ -52,7 +52,10 @@ class MotorState:
     stamp : float
         ``time.monotonic()`` of the last frame of any kind from this motor (NaN: never).
     position_stamp : float
-        ``time.monotonic()`` of the last position feedback (NaN: never).
+        ``time.monotonic()`` of the last encoder (position) frame (NaN: never).
+    heartbeat_stamp : float
+        ``time.monotonic()`` of the last heartbeat, the frame that carries the axis state
+        (NaN: never).
     """
 
     node_id: int
@@ -65,24 +68,39 @@ class MotorState:
     trajectory_done: bool = False
     stamp: float = NAN
     position_stamp: float = NAN
+    heartbeat_stamp: float = NAN
+
+    def encoder_age(self, now: Optional[float] = None) -> float:
+        """Seconds since the last encoder frame (inf: never)."""
+        return _since(self.position_stamp, now)
+
+    def heartbeat_age(self, now: Optional[float] = None) -> float:
+        """Seconds since the last heartbeat (inf: never)."""
+        return _since(self.heartbeat_stamp, now)
 
     def age(self, now: Optional[float] = None) -> float:
-        """Seconds since the older of the last frame and the last position (inf: never)."""
+        """Seconds since the older of the last encoder frame and the last heartbeat."""
         now = time.monotonic() if now is None else now
-        # Not min(): min(x, nan) is x, so a motor that sends heartbeats but never a position
-        # would look fresh with a NaN position.
-        if math.isnan(self.stamp) or math.isnan(self.position_stamp):
-            return math.inf
-        return now - min(self.stamp, self.position_stamp)
+        return max(self.encoder_age(now), self.heartbeat_age(now))
 
     def is_stale(self, timeout: float, now: Optional[float] = None) -> bool:
-        """Tell whether the motor was silent, or its position unknown, for > ``timeout`` s."""
-        return self.age(now) > timeout
+        """Tell whether the position is unknown or older than ``timeout`` s.
+
+        Only the encoder frames count here (is the measured position usable?); the safety
+        policy (:mod:`cdsm_ros.actuation.safety`) judges the heartbeats separately.
+        """
+        return self.encoder_age(now) > timeout
 
     @property
     def faulted(self) -> bool:
         """True when the drive reports an error."""
         return self.axis_error != 0
+
+
+def _since(stamp: float, now: Optional[float]) -> float:
+    if math.isnan(stamp):
+        return math.inf
+    return (time.monotonic() if now is None else now) - stamp
 
 
 @dataclass(frozen=True)
@@ -134,7 +152,9 @@ class MotorBus:
     protocol : str or MotorProtocol
         Protocol name for :func:`~cdsm_ros.actuation.protocols.get_protocol`, or an instance.
     feedback_timeout : float
-        A motor silent for longer [s] is stale.
+        A motor without an encoder frame for longer [s] is stale.
+    heartbeat_timeout : float, optional
+        A motor without a heartbeat for longer [s] is stale (default: ``feedback_timeout``).
     send_timeout : float
         Timeout of every ``bus.send`` [s].
     receive_timeout : float
@@ -156,22 +176,28 @@ class MotorBus:
                  interface: Optional[str] = None, channel: Optional[str] = None,
                  bitrate: Optional[int] = None,
                  protocol: Union[str, MotorProtocol] = 'odrive_cansimple',
-                 feedback_timeout: float = 0.5, send_timeout: float = 0.01,
+                 feedback_timeout: float = 0.5, heartbeat_timeout: Optional[float] = None,
+                 send_timeout: float = 0.01,
                  receive_timeout: float = 0.05, bus_kwargs: Optional[dict] = None,
                  clock: Callable[[], float] = time.monotonic):
         ids = [int(n) for n in node_ids]
         if not ids or len(set(ids)) != len(ids):
             raise ConfigError(f'node ids must be a non-empty list of distinct ids, got {ids}')
-        if not feedback_timeout > 0 or not send_timeout > 0:
-            raise ConfigError('feedback_timeout and send_timeout must be > 0 s, got '
-                              f'{feedback_timeout} and {send_timeout}')
+        heartbeat_timeout = feedback_timeout if heartbeat_timeout is None else heartbeat_timeout
+        if not feedback_timeout > 0 or not heartbeat_timeout > 0 or not send_timeout > 0:
+            raise ConfigError('feedback_timeout, heartbeat_timeout and send_timeout must be '
+                              f'> 0 s, got {feedback_timeout}, {heartbeat_timeout} and '
+                              f'{send_timeout}')
         self.protocol: MotorProtocol = (
             get_protocol(protocol) if isinstance(protocol, str) else protocol)
         self.protocol.can_filters(ids)  # validates the ids for this protocol
         self._ids = tuple(ids)
         self.feedback_timeout = float(feedback_timeout)
+        self.heartbeat_timeout = float(heartbeat_timeout)
         self.send_timeout = float(send_timeout)
         self._clock = clock
+        #: The monotonic clock of every stamp in :class:`MotorState` [s].
+        self.clock = clock
         self._lock = threading.Lock()
         self._states: Dict[int, MotorState] = {n: MotorState(n) for n in ids}
         self._counts = dict.fromkeys(('rx_frames', 'tx_frames', 'send_failures',
@@ -234,9 +260,15 @@ class MotorBus:
         return (np.array([s.position for s in states]), np.array([s.velocity for s in states]))
 
     def stale(self, now: Optional[float] = None) -> List[int]:
-        """Node ids silent for longer than ``feedback_timeout`` (or never heard)."""
+        """Tell which node ids were silent too long, or never heard.
+
+        Stale: no encoder frame within ``feedback_timeout``, or no heartbeat within
+        ``heartbeat_timeout``.
+        """
         now = self._clock() if now is None else now
-        return [s.node_id for s in self.states() if s.is_stale(self.feedback_timeout, now)]
+        return [s.node_id for s in self.states()
+                if s.encoder_age(now) > self.feedback_timeout
+                or s.heartbeat_age(now) > self.heartbeat_timeout]
 
     def faulted(self) -> List[int]:
         """Node ids whose drive reports an error."""
@@ -352,6 +384,25 @@ class MotorBus:
                     self._states[n] = replace(self._states[n], axis_error=0, disarm_reason=0)
         return failures
 
+    def hold(self, positions: Dict[int, float]) -> int:
+        """Send one position setpoint [rad] to each given node id (others untouched); failures.
+
+        Raises
+        ------
+        ConfigError
+            A node id that is not on this bus.
+        ProtocolError
+            A non-finite position.
+        """
+        targets = self._targets(positions)
+        return self._send_all(self.protocol.position_command(n, float(positions[n]))
+                              for n in targets)
+
+    def request_state(self, node_ids: Optional[Iterable[int]] = None) -> int:
+        """Ask the given motors (default all) to report their state now; failures."""
+        return self._send_all(
+            m for n in self._targets(node_ids) for m in self.protocol.request_state(n))
+
     def set_limits(self, velocity_limit: float, current_limit: float,
                    node_ids: Optional[Iterable[int]] = None) -> int:
         """Velocity [rad/s] and current [A] limits of the given motors (default all)."""
@@ -388,6 +439,8 @@ class MotorBus:
                     self._counts['bad_frames'] += 1
                 return
             changes.update(position=fb.position, velocity=fb.velocity, position_stamp=now)
+        if fb.axis_state is not None:
+            changes['heartbeat_stamp'] = now
         for key in ('axis_state', 'enabled', 'axis_error', 'disarm_reason', 'trajectory_done'):
             value = getattr(fb, key)
             if value is not None:

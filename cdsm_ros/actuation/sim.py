@@ -48,6 +48,8 @@ class SimMotor:
     velocity_limit: float = 20.0
     current_limit: float = 10.0
     silenced: bool = False
+    mute_heartbeat: bool = False
+    mute_encoder: bool = False
     received: Dict[str, int] = field(default_factory=dict)
     next_encoder: float = 0.0
     next_heartbeat: float = 0.0
@@ -190,6 +192,25 @@ class MotorSimulator:
         with self._lock:
             self._motors[node_id].silenced = bool(silent)
 
+    def mute(self, node_id: int, *, heartbeats: Optional[bool] = None,
+             encoders: Optional[bool] = None) -> None:
+        """Stop (True) or resume (False) one kind of cyclic frame of a drive; None: as is.
+
+        The drive keeps working and answering requests: only its cyclic Heartbeat or
+        Get_Encoder_Estimates frames stop, as with a misconfigured ``*_msg_rate_ms``.
+        """
+        with self._lock:
+            m = self._motors[node_id]
+            if heartbeats is not None:
+                m.mute_heartbeat = bool(heartbeats)
+            if encoders is not None:
+                m.mute_encoder = bool(encoders)
+
+    def disarm(self, node_id: int) -> None:
+        """Drop a drive out of closed loop without an error (it reports IDLE)."""
+        with self._lock:
+            self._motors[node_id].axis_state = AxisState.IDLE
+
     def raise_axis_error(self, node_id: int, code: int = ODriveError.DRV_FAULT) -> None:
         """Latch an error on a drive: it disarms (IDLE) as a real drive does."""
         with self._lock:
@@ -283,10 +304,12 @@ class MotorSimulator:
                 continue
             if self.encoder_rate and now >= m.next_encoder:
                 m.next_encoder = max(m.next_encoder + 1.0 / self.encoder_rate, now)
-                self._reply(m, Cmd.GET_ENCODER_ESTIMATES, now)
+                if not m.mute_encoder:
+                    self._reply(m, Cmd.GET_ENCODER_ESTIMATES, now)
             if self.heartbeat_rate and now >= m.next_heartbeat:
                 m.next_heartbeat = max(m.next_heartbeat + 1.0 / self.heartbeat_rate, now)
-                self._reply(m, Cmd.HEARTBEAT, now)
+                if not m.mute_heartbeat:
+                    self._reply(m, Cmd.HEARTBEAT, now)
 
     def _guarded(self, fn, *args) -> None:
         # An unexpected error must not silently end the thread (the drives would go quiet

@@ -4,6 +4,12 @@ One spool per motor: the cable length is ``L_i = L0_i - s_i r_i (theta_i - theta
 spool radius ``r_i`` [m], winding sign ``s_i`` (+1: a positive angle winds the cable onto the
 spool and shortens it), rest length ``L0_i`` [m] at the zero angle ``theta0_i`` [rad].
 Every function is vectorised over leading axes: arrays have shape ``(..., n_motors)``.
+
+Limits are absolute. The motor angle limits are in the drives' encoder frame, and the cable
+length range is the one the configuration gives (the image of the angle limits through the
+configured mapping). :meth:`SpoolMapping.rezeroed` (``~/zero``) moves neither: it changes
+only which angle is the rest length, so a command must lie inside both the angle limits and
+the configured length range, and no sequence of zeros can wind a motor past its limit.
 """
 
 from __future__ import annotations
@@ -49,6 +55,9 @@ class SpoolMapping:
         Allowed motor angles [rad], inclusive, ``angle_min < angle_max``.
     names : sequence of str, optional
         Motor names used in error messages (default ``motor_1 ...``).
+    length_min, length_max : array-like, shape (n_motors,), optional
+        The configured (absolute) cable length range [m]; default: the image of the angle
+        limits through this mapping. :meth:`rezeroed` passes it on unchanged.
     """
 
     radius: np.ndarray
@@ -58,6 +67,8 @@ class SpoolMapping:
     angle_min: np.ndarray
     angle_max: np.ndarray
     names: Tuple[str, ...] = field(default=())
+    length_min: Optional[np.ndarray] = None
+    length_max: Optional[np.ndarray] = None
 
     def __post_init__(self):
         radius = _vector('spool_radius', self.radius, None)
@@ -88,6 +99,13 @@ class SpoolMapping:
             raise ConfigError(
                 f'angle_min must be < angle_max, got {self.angle_min.tolist()} and '
                 f'{self.angle_max.tolist()}')
+        ends = self.angles_to_lengths(np.stack([self.angle_min, self.angle_max]))
+        for key, default in (('length_min', ends.min(axis=0)), ('length_max', ends.max(axis=0))):
+            value = getattr(self, key)
+            object.__setattr__(self, key, default if value is None else _vector(key, value, n))
+        if np.any(self.length_min >= self.length_max):
+            raise ConfigError(f'length_min must be < length_max, got {self.length_min.tolist()}'
+                              f' and {self.length_max.tolist()}')
 
     @property
     def n_motors(self) -> int:
@@ -140,9 +158,23 @@ class SpoolMapping:
         return self.zero_angle + (self.rest_length - length) / (self.winding_sign * self.radius)
 
     def length_range(self) -> Tuple[np.ndarray, np.ndarray]:
-        """Shortest and longest cable length the angle limits allow, each (n_motors,) [m]."""
+        """Shortest and longest cable length a command may ask for, each (n_motors,) [m].
+
+        The configured length range, cut to what the angle limits allow through the current
+        mapping (after a :meth:`rezeroed` the two differ).
+        """
         ends = self.angles_to_lengths(np.stack([self.angle_min, self.angle_max]))
-        return ends.min(axis=0), ends.max(axis=0)
+        return (np.maximum(ends.min(axis=0), self.length_min),
+                np.minimum(ends.max(axis=0), self.length_max))
+
+    def angle_range(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Lowest and highest motor angle a command may ask for, each (n_motors,) [rad].
+
+        The angle limits, cut to the angles of the configured length range.
+        """
+        ends = self.lengths_to_angles(np.stack([self.length_min, self.length_max]))
+        return (np.maximum(ends.min(axis=0), self.angle_min),
+                np.minimum(ends.max(axis=0), self.angle_max))
 
     def velocities_to_length_rates(self, velocities) -> np.ndarray:
         """Cable length rates [m/s] from motor velocities [rad/s], shape (..., n_motors)."""
@@ -168,14 +200,29 @@ class SpoolMapping:
             (a ValueError) naming the first offending motor, its value and the allowed range.
         """
         theta = self._as_input(angles, 'motor angle', 'rad')
-        bad = (theta < self.angle_min) | (theta > self.angle_max)
+        lo, hi = self.angle_range()
+        slack = self._slack()
+        bad = (theta < lo - slack) | (theta > hi + slack)
         if np.any(bad):
             idx = tuple(np.argwhere(bad)[0])
             i = idx[-1]
             raise LimitError(
                 f'motor angle of {self.names[i]} is {theta[idx]:.6g} rad, outside the allowed '
-                f'range [{self.angle_min[i]:.6g}, {self.angle_max[i]:.6g}] rad')
-        return theta
+                f'range [{lo[i]:.6g}, {hi[i]:.6g}] rad' + self._cut_note(i))
+        return np.clip(theta, lo, hi)
+
+    def _slack(self) -> np.ndarray:
+        # The ends of the ranges map onto each other only to rounding: accept them.
+        return ANGLE_ROUNDING * np.maximum(1.0, np.maximum(np.abs(self.angle_min),
+                                                           np.abs(self.angle_max)))
+
+    def _cut_note(self, i: int) -> str:
+        lo, hi = self.angle_range()
+        if lo[i] > self.angle_min[i] or hi[i] < self.angle_max[i]:
+            return (f' (angle limits [{self.angle_min[i]:.6g}, {self.angle_max[i]:.6g}] rad cut '
+                    f'to the configured cable lengths [{self.length_min[i]:.6g}, '
+                    f'{self.length_max[i]:.6g}] m)')
+        return ''
 
     def check_lengths(self, lengths) -> np.ndarray:
         """Validate cable lengths and return the motor angles that produce them.
@@ -198,38 +245,55 @@ class SpoolMapping:
         """
         length = self._as_input(lengths, 'cable length', 'm')
         theta = self.lengths_to_angles(length)
-        # The ends of the length range (angles_to_lengths of the limits) map back to the
-        # limits only to rounding: accept them, and clip onto the limit.
-        slack = ANGLE_ROUNDING * np.maximum(1.0, np.maximum(np.abs(self.angle_min),
-                                                            np.abs(self.angle_max)))
-        bad = (theta < self.angle_min - slack) | (theta > self.angle_max + slack)
+        lo, hi = self.angle_range()
+        slack = self._slack()
+        bad = (theta < lo - slack) | (theta > hi + slack)
         if np.any(bad):
             idx = tuple(np.argwhere(bad)[0])
             i = idx[-1]
             shortest, longest = self.length_range()
             raise LimitError(
                 f'cable length {float(length[idx])!r} m for {self.names[i]} needs the motor '
-                f'angle {float(theta[idx]):.9g} rad, outside [{float(self.angle_min[i])!r}, '
-                f'{float(self.angle_max[i])!r}] rad (lengths [{float(shortest[i])!r}, '
+                f'angle {float(theta[idx]):.9g} rad, outside [{float(lo[i])!r}, '
+                f'{float(hi[i])!r}] rad (lengths [{float(shortest[i])!r}, '
                 f'{float(longest[i])!r}] m)')
-        return np.clip(theta, self.angle_min, self.angle_max)
+        return np.clip(theta, lo, hi)
 
     def rezeroed(self, angles) -> 'SpoolMapping':
         """Return a mapping in which ``angles`` are the zero angles (the rest lengths).
 
-        The angle limits move with the zero, so the allowed range of cable travel is kept.
+        The angle limits and the configured cable length range stay where they are
+        (absolute limits): commands after the zero must lie inside both.
 
         Parameters
         ----------
         angles : array-like, shape (n_motors,)
             Current motor angles [rad], finite.
+
+        Raises
+        ------
+        LimitError
+            A non-finite angle, an angle outside the limits, or a current cable length
+            (through this mapping) outside the configured length range: the robot is not
+            where its limits allow, and zeroing there would hide it.
         """
         theta = self._as_input(angles, 'motor angle', 'rad').reshape(self.n_motors)
-        shift = theta - self.zero_angle
+        lo, hi = self.angle_range()
+        slack = self._slack()
+        bad = np.flatnonzero((theta < lo - slack) | (theta > hi + slack))
+        if bad.size:
+            i = int(bad[0])
+            now = float(self.angles_to_lengths(theta)[i])
+            raise LimitError(
+                f'{self.names[i]} is at {theta[i]:.6g} rad (cable {now:.6g} m), outside the '
+                f'allowed [{lo[i]:.6g}, {hi[i]:.6g}] rad (angle limits '
+                f'[{self.angle_min[i]:.6g}, {self.angle_max[i]:.6g}] rad, cable lengths '
+                f'[{self.length_min[i]:.6g}, {self.length_max[i]:.6g}] m): move it back '
+                'inside before zeroing')
         return SpoolMapping(
             radius=self.radius, winding_sign=self.winding_sign, rest_length=self.rest_length,
-            zero_angle=theta, angle_min=self.angle_min + shift,
-            angle_max=self.angle_max + shift, names=self.names)
+            zero_angle=theta, angle_min=self.angle_min, angle_max=self.angle_max,
+            names=self.names, length_min=self.length_min, length_max=self.length_max)
 
     @classmethod
     def uniform(cls, n_motors: int, radius: float, rest_length: float,

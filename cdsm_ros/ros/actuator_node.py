@@ -7,31 +7,38 @@ motor_commands : std_msgs/Float64MultiArray (sub)
 cable_length_commands : std_msgs/Float64MultiArray (sub)
     Target cable lengths [m], turned into motor angles through the spool mapping.
 motor_states : sensor_msgs/JointState (pub)
-    Measured position [rad] and velocity [rad/s] of every motor whose feedback is fresh
-    (a stale motor is left out of the message, never reported with an old value).
+    Measured position [rad] and velocity [rad/s] of every motor whose encoder feedback is
+    fresh (a stale motor is left out of the message, never reported with an old value).
 cable_lengths : sensor_msgs/JointState (pub)
     Measured cable lengths [m] and rates [m/s], names ``robot.cable_names``; published only
-    while every motor is fresh and none reports an error.
+    while every drive is fresh (heartbeat and encoder) and none reports an error.
 /diagnostics : diagnostic_msgs/DiagnosticArray (pub)
+    Per motor, the CAN bus, and the robot's safety state (published at once on a change).
 
 Services: ``~/enable`` (SetBool), ``~/stop`` (Trigger, Estop all), ``~/zero`` (Trigger: the
-current positions become the zero angles, i.e. the current cables their rest lengths),
-``~/clear_errors`` (Trigger).
+current positions become the zero angles, i.e. the current cables their rest lengths; the
+limits do not move), ``~/clear_errors`` (Trigger).
 
-Enabling (at start or through ``~/enable``) discards the previous target: the drives hold
-where they are until the next command, as a ros2_control forward controller does on
-activation. Commands arriving while the drives are disabled are refused.
+The control loop and the safety policy run in the library
+(:class:`~cdsm_ros.actuation.controller.MotorController`) on a thread of their own, on the
+steady clock: a busy executor or ``use_sim_time`` cannot stop them. Any drive that faults,
+goes silent (heartbeat or encoder frames, judged separately) or reports a state other than
+the commanded one puts the whole robot in its safe state (``actuation.on_fault``), refuses
+commands with the reason, and stays there until ``~/clear_errors`` then ``~/enable``.
+Enabling discards the previous target: the drives hold where they are until the next
+command, as a ros2_control forward controller does on activation.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from typing import List, Optional
+import threading
+from typing import Callable, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -39,13 +46,21 @@ from std_srvs.srv import SetBool, Trigger
 
 from cdsm_ros import topics
 from cdsm_ros.actuation.config import ActuationConfig
+from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
+from cdsm_ros.actuation.safety import DriveFault, FaultKind, judge
 from cdsm_ros.ros.node_support import declare, spin_node
 from cdsm_ros.ros.parameters import declare_actuation_parameters
 
 DEFAULT_CABLE_NAMES = ['cable_1', 'cable_2', 'cable_3']
 
-# Numeric parameters with a scalar range enforced by rcl (inclusive).
+#: The safety policy in one line, for /diagnostics and the log.
+POLICY = ('any drive faulted, silent (no heartbeat within heartbeat_timeout or no encoder '
+          'frame within feedback_timeout) or in a state other than commanded makes the whole '
+          'robot safe; recovery: ~/clear_errors, then ~/enable')
+
+#: Doubts that make a measured position unusable (a drive in the wrong state still measures).
+_NO_MEASUREMENT = (FaultKind.FAULTED, FaultKind.NO_HEARTBEAT, FaultKind.NO_ENCODER)
 
 
 class ActuatorNode(Node):
@@ -85,19 +100,19 @@ class ActuatorNode(Node):
             raise ValueError(f'robot.cable_names has {len(self.cable_names)} names for '
                              f'{self.config.n_motors} motors (one cable per motor)')
         self.motor_names = list(self.config.motor_names)
-        self._stack = self.config.build()
-        self.bus = self._stack.bus
-        self.simulator = self._stack.simulator
-        self.spool = self._stack.spool
-        self._enabled = self.config.enable_on_start
-        self._target: Optional[np.ndarray] = None
         self.refused_commands = 0
         self.last_refusal = ''
         self._was_unhealthy = False
+        # Set by the control thread on a change of the robot state; the state timer (in the
+        # executor) then publishes /diagnostics at once.
+        self._state_changed = threading.Event()
+        self._stack = self.config.build(on_change=self._on_robot_state)
+        self.bus = self._stack.bus
+        self.simulator = self._stack.simulator
+        self.controller = self._stack.controller
 
-        # Commands in a group of their own: in the control timer's group a slow 100 Hz
-        # timer on a loaded multi-threaded executor could starve them. They only replace
-        # the target array (one reference assignment), which the timer reads.
+        # Commands in a group of their own: in the state timer's group a busy executor could
+        # starve them. They only replace the controller's target (under its lock).
         commands = MutuallyExclusiveCallbackGroup()
         self.create_subscription(Float64MultiArray, topics.MOTOR_COMMANDS,
                                  self._on_motor_command, 10, callback_group=commands)
@@ -110,40 +125,59 @@ class ActuatorNode(Node):
         self.create_service(Trigger, '~/stop', self._on_stop)
         self.create_service(Trigger, '~/zero', self._on_zero)
         self.create_service(Trigger, '~/clear_errors', self._on_clear_errors)
-        self._control_timer = self.create_timer(1.0 / self.config.control_rate, self._on_control)
-        self._diag_timer = self.create_timer(self.config.diagnostics_period, self._on_diagnostics)
+        # The steady clock: drives do not run on simulated time, so use_sim_time (allowed,
+        # for the stamps) must not stop the state topics or /diagnostics.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._state_timer = self.create_timer(1.0 / self.config.control_rate,
+                                              self._on_state_timer, clock=steady)
+        self._diag_timer = self.create_timer(self.config.diagnostics_period,
+                                             self._on_diagnostics, clock=steady)
+        status = self.controller.status()
         self.get_logger().info(
             f'{self.config.n_motors} motors on {self.config.interface}:{self.config.channel} '
             f'({"simulated in this node" if self.simulator else "drives on the bus"}, '
-            f'{"enabled" if self._enabled else "disabled until ~/enable"}), bus load '
-            f'{self._stack.load.summary()}')
+            f'{self._describe(status)}), bus load {self._stack.load.summary()}; '
+            f'on fault: {self.config.on_fault}')
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().info('use_sim_time: stamps follow /clock; the control loop and '
+                                   'the state topics run on the steady clock')
 
     # --- state -----------------------------------------------------------------------------
 
     @property
     def enabled(self) -> bool:
-        """True while the node commands closed loop and streams setpoints."""
-        return self._enabled
+        """True while the robot accepts commands (closed loop confirmed, not safe)."""
+        return self.controller.status().enabled
 
     @property
     def target(self) -> Optional[np.ndarray]:
         """Last valid target motor angles [rad], shape (n_motors,), or None (hold)."""
-        return None if self._target is None else self._target.copy()
+        return self.controller.target
 
-    def _health(self, states=None, now: Optional[float] = None):
-        """Return the names of the stale and of the faulted motors (of ``states``, at ``now``).
+    @property
+    def spool(self):
+        """The active spool mapping (``~/zero`` replaces it)."""
+        return self.controller.spool
 
-        Without arguments: a fresh snapshot of the bus, now.
-        """
-        now = time.monotonic() if now is None else now
-        states = self.bus.states() if states is None else states
-        stale, faulted = [], []
-        for name, s in zip(self.motor_names, states):
-            if s.is_stale(self.bus.feedback_timeout, now):
-                stale.append(name)
-            elif s.faulted:
-                faulted.append(name)
-        return stale, faulted
+    @staticmethod
+    def _describe(status: ControllerStatus) -> str:
+        if status.state is RobotState.SAFE:
+            return f'SAFE STATE: {status.reason}'
+        return 'enabled' if status.enabled else 'disabled until ~/enable'
+
+    def _on_robot_state(self, status: ControllerStatus) -> None:
+        # Runs in the control thread or a service callback: log, and wake the diagnostics.
+        if status.state is RobotState.SAFE:
+            self.get_logger().error(f'robot made safe ({self.config.on_fault}): '
+                                    f'{status.reason}')
+        self._state_changed.set()
+
+    def _judge(self, states, now: float) -> List[DriveFault]:
+        proto = self.bus.protocol
+        return judge(states, self.motor_names, now=now,
+                     heartbeat_timeout=self.bus.heartbeat_timeout,
+                     encoder_timeout=self.bus.feedback_timeout, expect_closed_loop=None,
+                     describe_error=proto.describe_error, describe_state=proto.describe_state)
 
     # --- commands --------------------------------------------------------------------------
 
@@ -152,44 +186,37 @@ class ActuatorNode(Node):
         self.last_refusal = f'{topic}: command refused ({reason}); keeping the last valid target'
         self.get_logger().warning(self.last_refusal, throttle_duration_sec=1.0)
 
-    def _accept(self, topic: str, msg: Float64MultiArray, to_angles) -> None:
-        if not self._enabled:
-            self._refuse(topic, 'drives are disabled: call ~/enable first')
-            return
-        values = np.asarray(msg.data, dtype=float)
-        if values.shape != (self.config.n_motors,):
-            self._refuse(topic, f'expected {self.config.n_motors} values, got {values.size}')
-            return
+    def _accept(self, topic: str, msg: Float64MultiArray, command: Callable) -> None:
         try:
-            target = to_angles(values)
-        except LimitError as exc:
+            # Only the control loop sends: setpoints go out at control_rate whatever the
+            # topic rate, so the bus load stays what check_bus_load budgeted.
+            command(np.asarray(msg.data, dtype=float))
+        except (CommandRefused, LimitError) as exc:
             self._refuse(topic, str(exc))
-            return
-        # Only the control timer sends: setpoints go out at control_rate whatever the topic
-        # rate, so the bus load stays what check_bus_load budgeted.
-        self._target = np.array(target, dtype=float)
 
     def _on_motor_command(self, msg: Float64MultiArray) -> None:
-        self._accept(topics.MOTOR_COMMANDS, msg, self.spool.check_angles)
+        self._accept(topics.MOTOR_COMMANDS, msg, self.controller.command_angles)
 
     def _on_length_command(self, msg: Float64MultiArray) -> None:
-        self._accept(topics.CABLE_LENGTH_COMMANDS, msg, self.spool.check_lengths)
-
-    def _send_target(self) -> None:
-        if self._enabled and self._target is not None and not self.bus.closed:
-            self.bus.set_positions(self._target)
+        self._accept(topics.CABLE_LENGTH_COMMANDS, msg, self.controller.command_lengths)
 
     # --- timers ----------------------------------------------------------------------------
 
-    def _on_control(self) -> None:
+    def _on_state_timer(self) -> None:
         if self.bus.closed:
             return
-        self._send_target()
         self._publish_states()
+        if self._state_changed.is_set():
+            self._state_changed.clear()
+            self._on_diagnostics()
+
+    def _snapshot(self) -> Tuple[list, float, List[DriveFault]]:
+        now = self.bus.clock()
+        states = self.bus.states()
+        return states, now, self._judge(states, now)
 
     def _publish_states(self) -> None:
-        now = time.monotonic()
-        states = self.bus.states()
+        states, now, faults = self._snapshot()
         fresh = [i for i, s in enumerate(states)
                  if not s.is_stale(self.bus.feedback_timeout, now)]
         stamp = self.get_clock().now().to_msg()
@@ -201,56 +228,62 @@ class ActuatorNode(Node):
             msg.velocity = [float(states[i].velocity) for i in fresh]
             self._motor_pub.publish(msg)
         # The same snapshot as motor_states: cable lengths come from states judged healthy.
-        stale, faulted = self._health(states, now)
-        if stale or faulted:
+        doubts = [f for f in faults if f.kind in _NO_MEASUREMENT]
+        if doubts:
+            if not self._was_unhealthy:
+                self.get_logger().warning('no cable lengths published: '
+                                          + '; '.join(str(f) for f in doubts))
             self._was_unhealthy = True
-            self.get_logger().warning(
-                f'no cable lengths published: stale motors {stale}, faulted motors {faulted}',
-                throttle_duration_sec=1.0)
             return
         if self._was_unhealthy:
             self._was_unhealthy = False
             self.get_logger().info('all motors fresh and without errors: cable lengths resumed')
-        pos = np.array([s.position for s in states])
-        vel = np.array([s.velocity for s in states])
+        spool = self.controller.spool
         msg = JointState()
         msg.header.stamp = stamp
         msg.name = list(self.cable_names)
-        msg.position = self.spool.angles_to_lengths(pos).tolist()
-        msg.velocity = self.spool.velocities_to_length_rates(vel).tolist()
+        msg.position = spool.angles_to_lengths([s.position for s in states]).tolist()
+        msg.velocity = spool.velocities_to_length_rates([s.velocity for s in states]).tolist()
         self._cable_pub.publish(msg)
 
     def _on_diagnostics(self) -> None:
         if self.bus.closed:
             return
-        now = time.monotonic()
+        states, now, faults = self._snapshot()
+        status = self.controller.status()
         proto = self.bus.protocol
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         prefix = f'{self.get_name()}: '
-        for name, s in zip(self.motor_names, self.bus.states()):
-            age = s.age(now)
-            status = DiagnosticStatus(name=prefix + name, hardware_id=f'can node {s.node_id}')
-            if s.is_stale(self.bus.feedback_timeout, now):
-                status.level = DiagnosticStatus.STALE
-                status.message = 'no feedback' if math.isinf(age) else f'silent for {age:.2f} s'
-            elif s.faulted:
-                status.level = DiagnosticStatus.ERROR
-                status.message = f'axis error {proto.describe_error(s.axis_error)}'
-            elif self._enabled and not s.enabled:
-                status.level = DiagnosticStatus.WARN
-                status.message = f'not in closed loop ({proto.describe_state(s.axis_state)})'
+        for name, s in zip(self.motor_names, states):
+            mine = [f for f in faults if f.node_id == s.node_id]
+            mine += [f for f in status.faults if f.node_id == s.node_id
+                     and f.kind is FaultKind.WRONG_STATE]
+            diag = DiagnosticStatus(name=prefix + name, hardware_id=f'can node {s.node_id}')
+            if any(f.kind in (FaultKind.NO_HEARTBEAT, FaultKind.NO_ENCODER) for f in mine):
+                diag.level = DiagnosticStatus.STALE
+            elif mine:
+                diag.level = DiagnosticStatus.ERROR
             else:
-                status.level = DiagnosticStatus.OK
-                status.message = 'closed loop' if s.enabled else 'idle'
-            status.values = [
+                diag.level = DiagnosticStatus.OK
+            diag.message = '; '.join(f.detail for f in mine) or (
+                'closed loop' if s.enabled else 'idle')
+            diag.values = [
                 KeyValue(key='node_id', value=str(s.node_id)),
                 KeyValue(key='axis_state', value=proto.describe_state(s.axis_state)),
                 KeyValue(key='axis_error', value=f'0x{s.axis_error:08X}'),
-                KeyValue(key='feedback_age_s', value=f'{age:.4f}'),
+                KeyValue(key='feedback_age_s', value=_age(s.age(now))),
+                KeyValue(key='heartbeat_age_s', value=_age(s.heartbeat_age(now))),
+                KeyValue(key='encoder_age_s', value=_age(s.encoder_age(now))),
                 KeyValue(key='position_rad', value=f'{s.position:.6f}'),
             ]
-            array.status.append(status)
+            array.status.append(diag)
+        # Safety first: a reader of the bus status (the trial runner) then knows the reason.
+        array.status.append(self._safety_status(prefix, status))
+        array.status.append(self._bus_status(prefix, status))
+        self._diag_pub.publish(array)
+
+    def _bus_status(self, prefix: str, status: ControllerStatus) -> DiagnosticStatus:
         stats = self.bus.stats()
         load = self._stack.load
         bus = DiagnosticStatus(name=prefix + 'can bus',
@@ -269,87 +302,70 @@ class ActuatorNode(Node):
             KeyValue(key='rx_frames', value=str(stats.rx_frames)),
             KeyValue(key='tx_frames', value=str(stats.tx_frames)),
             KeyValue(key='refused_commands', value=str(self.refused_commands)),
-            KeyValue(key='enabled', value=str(self._enabled).lower()),
+            KeyValue(key='enabled', value=str(status.enabled).lower()),
         ]
-        array.status.append(bus)
-        self._diag_pub.publish(array)
+        return bus
+
+    def _safety_status(self, prefix: str, status: ControllerStatus) -> DiagnosticStatus:
+        safety = DiagnosticStatus(name=prefix + 'safety', hardware_id='robot')
+        safety.level = (DiagnosticStatus.ERROR if status.state is RobotState.SAFE
+                        else DiagnosticStatus.OK)
+        safety.message = self._describe(status)
+        periods = self.controller.period_stats()
+        safety.values = [
+            KeyValue(key='state', value=status.state.value),
+            KeyValue(key='reason', value=status.reason),
+            KeyValue(key='on_fault', value=self.config.on_fault),
+            KeyValue(key='policy', value=POLICY),
+            KeyValue(key='control_period_p50_s', value=f'{periods["p50"]:.6f}'),
+            KeyValue(key='control_period_p99_s', value=f'{periods["p99"]:.6f}'),
+            KeyValue(key='control_period_max_s', value=f'{periods["max"]:.6f}'),
+        ]
+        return safety
 
     # --- services --------------------------------------------------------------------------
 
-    def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
+    def _answer(self, response, action: Callable[[], str]):
         try:
-            if request.data:
-                faulted = self.bus.faulted()
-                if faulted:
-                    response.success = False
-                    response.message = (f'motors with node ids {faulted} report errors: call '
-                                        '~/clear_errors first')
-                    return response
-                self._target = None  # hold where the drives are: no jump on enable
-                failures = self._stack.enable()
-                self._enabled = True
-            else:
-                self._enabled = False
-                self._target = None
-                failures = self.bus.disable()
-        except MotorBusError as exc:
+            response.message = action()
+            response.success = 'frames not sent' not in response.message
+        except (CommandRefused, MotorBusError) as exc:
             response.success, response.message = False, str(exc)
-            return response
-        response.success = failures == 0
-        response.message = (('closed loop' if request.data else 'idle')
-                            + (f' ({failures} frames not sent)' if failures else ''))
+        self._state_changed.set()
         return response
 
-    def _trigger(self, response: Trigger.Response, failures: int, what: str):
-        response.success = failures == 0
-        response.message = what + (f' ({failures} frames not sent)' if failures else '')
-        return response
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
+        return self._answer(response, self.controller.enable if request.data
+                            else self.controller.disable)
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response):
-        self._enabled = False
-        self._target = None
-        try:
-            failures = self.bus.estop()
-        except MotorBusError as exc:
-            response.success, response.message = False, str(exc)
-            return response
-        self.get_logger().warning('Estop sent to every motor')
-        return self._trigger(response, failures, 'Estop sent to every motor')
+        return self._answer(response, self.controller.stop)
 
     def _on_zero(self, request: Trigger.Request, response: Trigger.Response):
-        stale, _ = self._health()
-        if stale:
-            response.success = False
-            response.message = f'cannot zero: no fresh position from {stale}'
-            return response
-        positions, _ = self.bus.positions()
-        try:
-            spool = self.spool.rezeroed(positions)
-        except LimitError as exc:        # e.g. a non-finite position: nothing changes
-            response.success, response.message = False, f'cannot zero: {exc}'
-            return response
-        self.spool = self._stack.spool = spool
-        response.success = True
-        response.message = ('zero angles set to ' + ', '.join(
-            f'{n}={p:.6f} rad' for n, p in zip(self.motor_names, positions))
-            + '; the current cable lengths are the rest lengths')
-        self.get_logger().info(response.message)
-        return response
+        def zero() -> str:
+            positions, spool = self.controller.zero()
+            lo, hi = spool.length_range()
+            message = ('zero angles set to ' + ', '.join(
+                f'{n}={p:.6f} rad' for n, p in zip(self.motor_names, positions))
+                + '; the current cable lengths are the rest lengths; the angle limits and '
+                'the cable length range do not move (cable lengths now allowed: '
+                + ', '.join(f'{n} [{a:.6g}, {b:.6g}] m'
+                            for n, a, b in zip(self.motor_names, lo, hi)) + ')')
+            self.get_logger().info(message)
+            return message
+        return self._answer(response, zero)
 
     def _on_clear_errors(self, request: Trigger.Request, response: Trigger.Response):
-        try:
-            failures = self.bus.clear_errors()
-        except MotorBusError as exc:
-            response.success, response.message = False, str(exc)
-            return response
-        return self._trigger(response, failures, 'errors cleared (drives stay idle until '
-                             '~/enable)')
+        return self._answer(response, self.controller.clear_errors)
 
     # --- lifetime --------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Stop the timers, make the motors idle and stop the simulator (idempotent)."""
-        for timer in (getattr(self, '_control_timer', None), getattr(self, '_diag_timer', None)):
+        """Stop the timers and the control loop, make the motors idle, stop the simulator.
+
+        Idempotent; the drives are idle when it returns.
+        """
+        for timer in (getattr(self, '_state_timer', None), getattr(self, '_diag_timer', None)):
             if timer is not None:
                 timer.cancel()
         if self._stack is not None:
@@ -359,6 +375,10 @@ class ActuatorNode(Node):
         """Motors idle through the driver, then the ROS node goes."""
         self.close()
         return super().destroy_node()
+
+
+def _age(age: float) -> str:
+    return 'inf' if math.isinf(age) else f'{age:.4f}'
 
 
 def main(args: Optional[List[str]] = None) -> int:

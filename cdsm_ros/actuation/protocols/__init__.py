@@ -83,6 +83,9 @@ class MotorProtocol(Protocol):
                    current_limit: float) -> List[can.Message]:
         """Frames that set the velocity [rad/s] and current [A] limits."""
 
+    def request_state(self, node_id: int) -> List[can.Message]:
+        """Frames that ask the drive to report its axis state now (e.g. an RTR heartbeat)."""
+
     def decode_feedback(self, msg: can.Message) -> Optional[Feedback]:
         """Feedback in a drive -> host frame; None for host -> drive frames.
 

@@ -449,6 +449,11 @@ class OdriveCanSimple:
                    current_limit: float) -> List[can.Message]:
         return [encode(node_id, SetLimits(velocity_limit, current_limit))]
 
+    def request_state(self, node_id: int) -> List[can.Message]:
+        # An RTR heartbeat: the drive answers with its state at once instead of at the next
+        # cyclic heartbeat (up to 100 ms later at the default rate).
+        return [encode(node_id, Request(Cmd.HEARTBEAT))]
+
     def decode_feedback(self, msg: can.Message) -> Optional[Feedback]:
         node_id, frame = decode(msg)
         if isinstance(frame, Heartbeat):

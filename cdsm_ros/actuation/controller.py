@@ -1,0 +1,480 @@
+"""The control loop: setpoints out at a fixed rate, the safety policy applied on every tick.
+
+:class:`MotorController` runs its own thread on the steady (monotonic) clock, so nothing
+outside it (a ROS executor busy with other callbacks, simulated time, a client that calls a
+service) can stop the setpoints or the safety checks. On every tick it judges the drives
+(:func:`cdsm_ros.actuation.safety.judge`) and, while enabled, either sends the target or,
+at the first doubt about any drive, puts the whole robot in its safe state:
+
+- every drive idle (``on_fault: idle``), or the healthy ones holding their measured
+  position and the doubtful ones idle (``on_fault: hold``);
+- the target dropped and every command refused with the reason;
+- latched: only :meth:`MotorController.clear_errors` then :meth:`MotorController.enable`
+  (which checks the drives' reported states first) leave it.
+
+Robot states: ``disabled`` (drives idle, commands refused), ``enabled`` (closed loop,
+commands accepted), ``safe`` (the latched safe state, with its reason).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+import enum
+import logging
+import threading
+import time
+from typing import Callable, Deque, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from cdsm_ros.actuation.errors import ActuationError, LimitError, MotorBusError
+from cdsm_ros.actuation.motor_bus import MotorBus
+from cdsm_ros.actuation.safety import DriveFault, FaultKind, judge, OnFault, summary
+from cdsm_ros.actuation.spool import SpoolMapping
+
+_log = logging.getLogger(__name__)
+
+#: Control periods kept for the period statistics (about 10 s at 100 Hz).
+PERIOD_WINDOW = 1000
+
+
+class RobotState(str, enum.Enum):
+    """State of the whole robot, as :class:`MotorController` commands it."""
+
+    DISABLED = 'disabled'
+    ENABLED = 'enabled'
+    SAFE = 'safe'
+
+
+class CommandRefused(ActuationError, ValueError):
+    """A command, enable or zero that the controller refuses (the reason is the message)."""
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """A snapshot of the controller.
+
+    Attributes
+    ----------
+    state : RobotState
+        The robot state.
+    reason : str
+        Why the robot is in its safe state ('' otherwise).
+    faults : tuple of DriveFault
+        The doubts about the drives at the last tick (also while disabled).
+    confirmed : bool
+        While enabled: every drive has reported closed loop since ``~/enable``.
+    ticks : int
+        Control ticks since start.
+    """
+
+    state: RobotState
+    reason: str
+    faults: Tuple[DriveFault, ...]
+    confirmed: bool
+    ticks: int
+
+    @property
+    def enabled(self) -> bool:
+        """True while commands are accepted."""
+        return self.state is RobotState.ENABLED and self.confirmed
+
+
+class MotorController:
+    """Stream setpoints and keep the robot safe (see the module docstring).
+
+    Parameters
+    ----------
+    bus : MotorBus
+        The open motor bus (not closed by :meth:`close`).
+    spool : SpoolMapping
+        Angle <-> length mapping with the limits.
+    rate : float
+        Control rate [Hz].
+    on_fault : OnFault
+        What the drives do in the safe state.
+    velocity_limit, current_limit : float
+        Sent to the drives on enable [rad/s], [A]; ``velocity_limit`` 0 sends nothing.
+    enable_timeout : float, optional
+        Longest wait for the drives to report their state on :meth:`enable` [s] (default:
+        the bus's heartbeat timeout).
+    on_change : callable, optional
+        Called with the new :class:`ControllerStatus` whenever the robot state changes
+        (from the control thread or the caller's; it must not block).
+    """
+
+    def __init__(self, bus: MotorBus, spool: SpoolMapping, *, rate: float,
+                 on_fault: OnFault = OnFault.IDLE, velocity_limit: float = 0.0,
+                 current_limit: float = 0.0, enable_timeout: Optional[float] = None,
+                 on_change: Optional[Callable[[ControllerStatus], None]] = None):
+        if not rate > 0:
+            raise ValueError(f'control rate must be > 0 Hz, got {rate}')
+        self.bus = bus
+        self.period = 1.0 / float(rate)
+        self.on_fault = OnFault(on_fault)
+        self.velocity_limit = float(velocity_limit)
+        self.current_limit = float(current_limit)
+        self.enable_timeout = float(enable_timeout or bus.heartbeat_timeout)
+        self._on_change = on_change
+        self._clock = bus.clock
+        self._names = list(spool.names)
+        self._spool = spool
+        self._lock = threading.RLock()
+        self._state = RobotState.DISABLED
+        self._reason = ''
+        self._confirmed = False
+        self._faults: Tuple[DriveFault, ...] = ()
+        self._target: Optional[np.ndarray] = None
+        self._grace_until = 0.0
+        self._last_send_ok = self._clock()
+        self._ticks = 0
+        self._periods: Deque[float] = deque(maxlen=PERIOD_WINDOW)
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+
+    # --- snapshots ---------------------------------------------------------------------------
+
+    @property
+    def spool(self) -> SpoolMapping:
+        """The active spool mapping (changed by :meth:`zero`)."""
+        return self._spool
+
+    @property
+    def target(self) -> Optional[np.ndarray]:
+        """Target motor angles [rad], shape (n_motors,), or None (the drives hold)."""
+        with self._lock:
+            return None if self._target is None else self._target.copy()
+
+    def status(self) -> ControllerStatus:
+        """Return the current :class:`ControllerStatus`."""
+        with self._lock:
+            return ControllerStatus(self._state, self._reason, self._faults,
+                                    self._confirmed, self._ticks)
+
+    def period_stats(self) -> Dict[str, float]:
+        """Control periods of the last ticks [s]: ``p50``, ``p99``, ``max`` (NaN: none yet)."""
+        with self._lock:
+            periods = np.array(self._periods)
+        if periods.size == 0:
+            return {'p50': float('nan'), 'p99': float('nan'), 'max': float('nan')}
+        return {'p50': float(np.percentile(periods, 50)),
+                'p99': float(np.percentile(periods, 99)), 'max': float(periods.max())}
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start the control thread (no-op if it runs)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name='cdsm-control',
+                                            daemon=True)
+            self._thread.start()
+
+    def close(self, timeout: float = 1.0) -> None:
+        """Stop the control thread (the bus's own close makes the drives idle)."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        last = None
+        next_tick = self._clock()
+        while not self._stop.wait(max(0.0, next_tick - self._clock())):
+            now = self._clock()
+            try:
+                self.tick(now)
+            except Exception:  # noqa: B902 - the loop must outlive any bug in one tick
+                _log.exception('control tick failed')
+            if last is not None:
+                with self._lock:
+                    self._periods.append(now - last)
+            last = now
+            next_tick += self.period
+            if next_tick < now:       # fell behind: no burst of late ticks
+                next_tick = now + self.period
+
+    def tick(self, now: Optional[float] = None) -> None:
+        """One control step: judge the drives, then send the target or make the robot safe."""
+        now = self._clock() if now is None else now
+        changed = None
+        with self._lock:
+            self._ticks += 1
+            faults = self._judge(now)
+            self._faults = tuple(faults)
+            if self.bus.closed:
+                return
+            if self._state is RobotState.ENABLED:
+                silent = now - self._last_send_ok
+                if faults:
+                    changed = self._go_safe(summary(faults), faults)
+                elif silent > self.bus.feedback_timeout:
+                    changed = self._go_safe(
+                        f'CAN sends failing for {silent:.3g} s (timeout '
+                        f'{self.bus.feedback_timeout:g} s)', [])
+                elif self._target is not None:
+                    self._send(lambda: self.bus.set_positions(self._target), now)
+                else:
+                    self._last_send_ok = now
+            else:
+                # Disabled or safe: a drive in closed loop that should be idle is told again.
+                armed = [f.node_id for f in faults if f.kind is FaultKind.WRONG_STATE]
+                if armed:
+                    self.bus.disable(armed)
+                    self._grace_until = now + self.bus.heartbeat_timeout
+        self._notify(changed)
+
+    def _expected(self, now: float) -> Optional[bool]:
+        if now < self._grace_until:
+            return None
+        if self._state is RobotState.ENABLED:
+            return True if self._confirmed else None
+        if self._state is RobotState.SAFE and self.on_fault is OnFault.HOLD:
+            return None               # healthy drives hold in closed loop, the others idle
+        return False
+
+    def _judge(self, now: float, expect: object = ...) -> List[DriveFault]:
+        proto = self.bus.protocol
+        return judge(self.bus.states(), self._names, now=now,
+                     heartbeat_timeout=self.bus.heartbeat_timeout,
+                     encoder_timeout=self.bus.feedback_timeout,
+                     expect_closed_loop=self._expected(now) if expect is ... else expect,
+                     describe_error=proto.describe_error, describe_state=proto.describe_state)
+
+    def _send(self, send: Callable[[], int], now: float) -> None:
+        try:
+            if send() == 0:
+                self._last_send_ok = now
+        except MotorBusError:
+            pass                      # closed under us: close() already idled the drives
+
+    def _go_safe(self, reason: str, faults: List[DriveFault]) -> ControllerStatus:
+        """Make every drive safe and latch the reason (call with the lock held)."""
+        self._state, self._reason = RobotState.SAFE, reason
+        self._target, self._confirmed = None, False
+        try:
+            if self.on_fault is OnFault.HOLD:
+                doubtful = {f.node_id for f in faults} or set(self.bus.node_ids)
+                now = self._clock()
+                hold = {s.node_id: s.position for s in self.bus.states()
+                        if s.node_id not in doubtful
+                        and s.encoder_age(now) <= self.bus.feedback_timeout}
+                if hold:
+                    self.bus.hold(hold)
+                others = [n for n in self.bus.node_ids if n not in hold]
+                if others:
+                    self.bus.disable(others)
+            else:
+                self.bus.disable()
+        except MotorBusError:
+            pass
+        _log.error('robot made safe (%s): %s', self.on_fault.value, reason)
+        return ControllerStatus(self._state, reason, tuple(faults), False, self._ticks)
+
+    def _notify(self, status: Optional[ControllerStatus]) -> None:
+        if status is not None and self._on_change is not None:
+            self._on_change(status)
+
+    def make_safe(self, reason: str) -> None:
+        """Put the robot in its safe state now (e.g. a supervisor's decision)."""
+        with self._lock:
+            status = self._go_safe(reason, [])
+        self._notify(status)
+
+    # --- commands ----------------------------------------------------------------------------
+
+    def _refusal(self) -> Optional[str]:
+        if self._state is RobotState.SAFE:
+            return (f'the robot is in its safe state ({self._reason}): call ~/clear_errors, '
+                    'then ~/enable')
+        if self._state is RobotState.DISABLED:
+            return 'drives are disabled: call ~/enable first'
+        if not self._confirmed:
+            return 'drives are being enabled: wait for ~/enable to answer'
+        return None
+
+    def command_angles(self, angles) -> np.ndarray:
+        """Set the target motor angles [rad], shape (n_motors,).
+
+        Raises
+        ------
+        CommandRefused
+            The robot is not enabled (the reason says why).
+        LimitError
+            A value outside the limits, non-finite, or the wrong number of values.
+        """
+        return self._command(angles, lambda spool, v: spool.check_angles(v))
+
+    def command_lengths(self, lengths) -> np.ndarray:
+        """Set the target cable lengths [m], shape (n_motors,) (see :meth:`command_angles`)."""
+        return self._command(lengths, lambda spool, v: spool.check_lengths(v))
+
+    def _command(self, values, to_angles) -> np.ndarray:
+        with self._lock:
+            refusal = self._refusal()
+            if refusal:
+                raise CommandRefused(refusal)
+            arr = np.asarray(values, dtype=float)
+            if arr.shape != (self._spool.n_motors,):
+                raise LimitError(f'expected {self._spool.n_motors} values, got {arr.size}')
+            target = np.array(to_angles(self._spool, arr), dtype=float)
+            self._target = target
+            return target.copy()
+
+    def _wait_reports(self, since: float, what: Callable[[], bool]) -> bool:
+        """Wait until every drive sent a heartbeat after ``since`` and ``what()`` holds."""
+        deadline = self._clock() + self.enable_timeout
+        while self._clock() < deadline and not self._stop.is_set():
+            if all(s.heartbeat_stamp >= since for s in self.bus.states()) and what():
+                return True
+            time.sleep(0.002)
+        return False
+
+    def _late(self, since: float, want_closed_loop: Optional[bool]) -> str:
+        late = []
+        for name, s in zip(self._names, self.bus.states()):
+            if not s.heartbeat_stamp >= since:
+                late.append(f'{name}: no heartbeat')
+            elif want_closed_loop is not None and s.enabled != want_closed_loop:
+                late.append(f'{name}: {self.bus.protocol.describe_state(s.axis_state)}')
+        return ', '.join(late)
+
+    def enable(self) -> str:
+        """Put every drive in closed loop, after checking their reported states.
+
+        Asks every drive for its state, refuses when any is in doubt, arms them, and returns
+        once every drive reports closed loop (within ``enable_timeout``). The previous target
+        is dropped: the drives hold where they are until the next command.
+
+        Returns
+        -------
+        str
+            What was done, for the service answer.
+
+        Raises
+        ------
+        CommandRefused
+            In the safe state, a drive in doubt, or a drive that did not arm in time (then
+            the robot goes safe).
+        """
+        with self._lock:
+            if self._state is RobotState.SAFE:
+                raise CommandRefused(f'the robot is in its safe state ({self._reason}): call '
+                                     '~/clear_errors first')
+            if self._state is RobotState.ENABLED:
+                return 'already in closed loop'
+        asked = self._clock()
+        self.bus.request_state()
+        # Wait for a report of every drive newer than the request, showing it idle as
+        # commanded: a stale report still in flight (latency) would show the old state.
+        fresh = self._wait_reports(
+            asked, lambda: not self._judge(self._clock(), expect=False))
+        with self._lock:
+            faults = self._judge(self._clock(), expect=False)
+            if not fresh or faults:
+                doubt = summary(faults) or self._late(asked, None)
+                raise CommandRefused(f'cannot enable: {doubt}')
+            failures = 0
+            if self.velocity_limit > 0:
+                failures += self.bus.set_limits(self.velocity_limit, self.current_limit)
+            self._target, self._confirmed = None, False
+            self._state, self._reason = RobotState.ENABLED, ''
+            self._last_send_ok = self._clock()
+            armed = self._clock()
+            failures += self.bus.enable()
+            self.bus.request_state()
+        ok = self._wait_reports(armed, lambda: all(s.enabled for s in self.bus.states()))
+        with self._lock:
+            if self._state is not RobotState.ENABLED:
+                raise CommandRefused(f'enable failed: {self._reason}')
+            if not ok:
+                status = self._go_safe(
+                    f'drives did not report closed loop within {self.enable_timeout:g} s '
+                    f'of ~/enable ({self._late(armed, True)})', [])
+            else:
+                self._confirmed = True
+                status = None
+        self._notify(status)
+        if status is not None:
+            raise CommandRefused(f'enable failed: {status.reason}')
+        self._notify(self.status())
+        return 'closed loop' + (f' ({failures} frames not sent)' if failures else '')
+
+    def disable(self) -> str:
+        """Idle every drive (the safe state, if latched, stays latched)."""
+        with self._lock:
+            self._target, self._confirmed = None, False
+            if self._state is not RobotState.SAFE:
+                self._state = RobotState.DISABLED
+            self._grace_until = self._clock() + self.bus.heartbeat_timeout
+            failures = self.bus.disable()
+            status = self.status()
+        self._notify(status)
+        message = 'idle' if status.state is not RobotState.SAFE else (
+            'idle; the robot stays in its safe state until ~/clear_errors')
+        return message + (f' ({failures} frames not sent)' if failures else '')
+
+    def stop(self) -> str:
+        """Estop every drive and latch the safe state."""
+        with self._lock:
+            self._state, self._reason = RobotState.SAFE, 'Estop requested (~/stop)'
+            self._target, self._confirmed = None, False
+            failures = self.bus.estop()
+            status = self.status()
+        _log.warning('Estop sent to every motor')
+        self._notify(status)
+        return 'Estop sent to every motor' + (
+            f' ({failures} frames not sent)' if failures else '')
+
+    def clear_errors(self) -> str:
+        """Clear the drives' errors and the latched safe state (the drives stay as they are).
+
+        Returns
+        -------
+        str
+            What was done and what the drives are doing now.
+        """
+        with self._lock:
+            failures = self.bus.clear_errors()
+            was_safe = self._state is RobotState.SAFE
+            if was_safe and not failures:
+                self._state, self._reason = RobotState.DISABLED, ''
+                self._grace_until = self._clock() + self.bus.heartbeat_timeout
+                # Holding drives (on_fault: hold) are idled now: enable re-arms them all.
+                self.bus.disable()
+            status = self.status()
+        self._notify(status)
+        if failures:
+            return f'errors not cleared: {failures} frames not sent'
+        if status.state is RobotState.ENABLED:
+            return 'errors cleared; the drives stay in closed loop'
+        return 'errors cleared; the drives are idle until ~/enable'
+
+    def zero(self) -> Tuple[np.ndarray, SpoolMapping]:
+        """Take the current positions as the zero angles (the current cables as rest lengths).
+
+        The angle limits and the cable length range do not move
+        (:meth:`SpoolMapping.rezeroed`).
+
+        Returns
+        -------
+        positions : ndarray, shape (n_motors,)
+            The new zero angles [rad].
+        spool : SpoolMapping
+            The new mapping.
+
+        Raises
+        ------
+        CommandRefused
+            A drive in doubt, or positions outside the limits.
+        """
+        with self._lock:
+            faults = self._judge(self._clock(), expect=None)
+            if faults:
+                raise CommandRefused(f'cannot zero: {summary(faults)}')
+            positions, _ = self.bus.positions()
+            try:
+                spool = self._spool.rezeroed(positions)
+            except LimitError as exc:
+                raise CommandRefused(f'cannot zero: {exc}') from None
+            self._spool = spool
+            return positions, spool
