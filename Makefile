@@ -10,11 +10,11 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup run test lint pytest colcon-check bench clean help
+.PHONY: setup run test lint pytest colcon-check bench soak clean help
 help:
 	@echo 'make run    set up, then run the suite on the simulated CAN bus (paper Table 1)'
 	@echo 'make test   set up, then run linters and the test suite'
-	@echo 'make lint | pytest | colcon-check | bench | clean'
+	@echo 'make lint | pytest | colcon-check | bench | soak | clean'
 
 setup: $(STAMP)
 $(STAMP): $(SETUP_INPUTS)
@@ -41,6 +41,11 @@ colcon-check: setup
 
 bench: setup
 	$(PY) -m bench
+
+# Faults at random while a trial loops (SOAK_DURATION seconds, default 10 min); not in `test`.
+SOAK_DURATION ?= 600
+soak: setup
+	$(PY) -m bench.soak --duration $(SOAK_DURATION) --output soak.json
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .hypothesis *.egg-info

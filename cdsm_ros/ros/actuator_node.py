@@ -101,6 +101,7 @@ class ActuatorNode(Node):
                              f'{self.config.n_motors} motors (one cable per motor)')
         self.motor_names = list(self.config.motor_names)
         self.refused_commands = 0
+        self.accepted_commands = 0
         self.last_refusal = ''
         self._was_unhealthy = False
         # Set by the control thread on a change of the robot state; the state timer (in the
@@ -193,6 +194,8 @@ class ActuatorNode(Node):
             command(np.asarray(msg.data, dtype=float))
         except (CommandRefused, LimitError) as exc:
             self._refuse(topic, str(exc))
+        else:
+            self.accepted_commands += 1
 
     def _on_motor_command(self, msg: Float64MultiArray) -> None:
         self._accept(topics.MOTOR_COMMANDS, msg, self.controller.command_angles)
