@@ -199,3 +199,23 @@ def test_refused_configurations(config, match):
 def test_refused_geometry(args, match):
     with pytest.raises(ValueError, match=match):
         geometry_from_params(*args)
+
+
+@pytest.mark.parametrize('args, match', [
+    ((1, [1e-300], [0, 1, 2]), r'cable_offset\[0\] = 1e-300 m is not allowed: it must be in '
+                               r'\[0.0001, 1\] m'),
+    ((2, [0.02, 1e308], [0, 1, 2, 0, 1, 2]), r'cable_offset\[1\] = 1e\+308 m'),
+    ((1, [0.02], [1e300, 1, 2]), r'cable_angles\[0\] = 1e\+300 rad \(section 1, cable 1\) is '
+                                 r'not allowed: .* in \[-4 pi, 4 pi\] = \[-12.5664, 12.5664\] '
+                                 r'rad'),
+    ((2, [0.02, 0.02], [0, 1, 2, 0, 1, -13]), r'cable_angles\[5\] = -13.0 rad \(section 2, '
+                                              r'cable 3\)'),
+])
+def test_refused_geometry_magnitudes(args, match):
+    with pytest.raises(ValueError, match=match):
+        geometry_from_params(*args)
+
+
+def test_lengths_above_the_maximum_are_refused_by_the_lenient_solve_too():
+    with pytest.raises(ValueError, match=r'cable length L3 = 1e\+300 m is not allowed'):
+        solve_lengths([0.085, 0.085, 1e300], CableGeometry.paper(D))

@@ -43,3 +43,28 @@ def test_bad_files_are_named(tmp_path, text, match):
 def test_missing_file():
     with pytest.raises(ParamsFileError, match='cannot read params file /no/such.yaml'):
         load_params('/no/such.yaml')
+
+
+def test_aliases_are_refused_with_file_and_line(tmp_path):
+    f = tmp_path / 'alias.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    a: &x [1.0, 2.0]\n    b: *x\n')
+    with pytest.raises(ParamsFileError, match=rf'^params file {f} line 4: YAML alias \*x is not '
+                                              r'allowed \(params files and trial files have no '
+                                              r'use for them: write the value out\)$'):
+        load_params(f)
+
+
+def test_alias_bomb_is_refused(tmp_path):
+    lines = ['/**:', '  ros__parameters:', '    a0: &a0 [1.0]']
+    for k in range(1, 10):
+        lines.append(f'    a{k}: &a{k} [' + ', '.join([f'*a{k - 1}'] * 9) + ']')
+    f = tmp_path / 'bomb.yaml'
+    f.write_text('\n'.join(lines) + '\n')
+    with pytest.raises(ParamsFileError, match=r'line 4: YAML alias \*a0 is not allowed'):
+        load_params(f)
+
+
+def test_an_anchor_without_alias_is_harmless(tmp_path):
+    f = tmp_path / 'anchor.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    a: &x [1.0, 2.0]\n')
+    assert load_params(f) == {'a': [1.0, 2.0]}

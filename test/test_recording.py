@@ -16,6 +16,7 @@ from sensor_msgs.msg import JointState
 import yaml
 
 from cdsm_ros.recording import BagWriter, make_qos, recover_bag
+from cdsm_ros.recording.recover import recover
 from cdsm_ros.ros.recorder import Recorder
 
 N = 15
@@ -228,3 +229,48 @@ def test_topic_that_appears_later_is_picked_up(ros, tmp_path):
     with AnyReader([path], default_typestore=TYPESTORE) as reader:
         (conn, _, raw), = list(reader.messages())
         assert list(reader.deserialize(raw, conn.msgtype).position) == [0.25]
+
+
+def test_recovery_that_finds_nothing_says_so(tmp_path, caplog):
+    # A recorder killed while writing its first chunk leaves no complete message.
+    bag = BagWriter(tmp_path / 'live', 'mcap').open()
+    bag.add_topic('/cable_lengths', 'sensor_msgs/msg/JointState', [make_qos()])
+    for i in range(10):
+        bag.write('/cable_lengths', (i + 1) * 10**9, _joint_state(i))
+    bag.flush()
+    data = bag.storage_file.read_bytes()
+    bag.close()
+    crashed = tmp_path / 'crashed'
+    crashed.mkdir()
+    (crashed / 'crashed_0.mcap').write_bytes(data[:len(data) // 2])      # inside the chunk
+    result = recover(crashed)
+    assert result.path == tmp_path / 'crashed_recovered' and result.messages == 0
+    assert result.counts == {}
+    assert 'no complete message found in' in caplog.text
+    assert recover_bag(tmp_path / 'crashed', tmp_path / 'again') == tmp_path / 'again'
+
+
+def test_recovery_counts_what_it_copied(tmp_path):
+    with BagWriter(tmp_path / 'run', 'sqlite3') as bag:
+        bag.add_topic('/cable_lengths', 'sensor_msgs/msg/JointState', [make_qos()])
+        for i in range(3):
+            bag.write('/cable_lengths', (i + 1) * 10**9, _joint_state(i))
+    (tmp_path / 'run' / 'metadata.yaml').unlink()
+    result = recover(tmp_path / 'run')
+    assert result.counts == {'/cable_lengths': 3} and result.messages == 3
+
+
+def test_mcap_cut_inside_the_message_index_keeps_the_chunk(tmp_path):
+    # The chunk is complete, its message index after it is not: struct.error, not a traceback.
+    bag = BagWriter(tmp_path / 'live', 'mcap').open()
+    bag.add_topic('/cable_lengths', 'sensor_msgs/msg/JointState', [make_qos()])
+    for i in range(10):
+        bag.write('/cable_lengths', (i + 1) * 10**9, _joint_state(i))
+    bag.flush()
+    data = bag.storage_file.read_bytes()
+    bag.close()
+    crashed = tmp_path / 'crashed'
+    crashed.mkdir()
+    (crashed / 'crashed_0.mcap').write_bytes(data[:len(data) - 20])
+    result = recover(crashed)
+    assert result.counts == {'/cable_lengths': 10}

@@ -1,6 +1,7 @@
 """Trial files: schema, expansion, schedule and every refusal (no ROS)."""
 
 from pathlib import Path
+import re
 
 import numpy as np
 from numpy.testing import assert_allclose
@@ -207,6 +208,48 @@ def test_oversized_by_the_trial_repeat_is_refused():
     with pytest.raises(TrialError, match=rf'at most {MAX_STEPS} explicit steps.*trial repeat '
                                          r'100000000'):
         trial([{'motor_angles': [0, 0, 0]}], repeat=100_000_000)
+
+
+def test_repeat_of_one_step_is_capped():
+    assert MAX_STEPS == 10_000
+    with pytest.raises(TrialError, match=r'^t.yaml: step 1 \(motor_angles\): field '
+                                         r"'motor_angles' = \[0, 0, 0\] is not allowed: at "
+                                         r'most 10000 explicit steps in one trial \(MAX_STEPS\); '
+                                         r'with it the trial has 100000 '):
+        trial([{'motor_angles': [0, 0, 0], 'repeat': 100_000}])
+
+
+def test_the_step_that_crosses_the_cap_is_named():
+    steps = [{'motor_angles': [0, 0, 0], 'repeat': MAX_STEPS - 1},
+             {'motor_angles': [0.1, 0, 0], 'repeat': 2}]
+    with pytest.raises(TrialError, match=r'step 2 \(motor_angles\).*the trial has 10001 '
+                                         r'\(9999 before this step'):
+        trial(steps)
+    assert len(trial(steps[:1] + [{'motor_angles': [0.1, 0, 0]}]).steps) == MAX_STEPS
+
+
+def _bomb(levels=9, width=9):
+    lines = ['a0: &a0 ["lol"]']
+    for k in range(1, levels + 1):
+        lines.append(f'a{k}: &a{k} [' + ', '.join([f'*a{k - 1}'] * width) + ']')
+    return '\n'.join(lines)
+
+
+def test_alias_bomb_in_a_trial_file_is_refused(tmp_path):
+    # 9 ** 9 leaves from 1.4 kB: str() of it (the description) ran for minutes.
+    f = tmp_path / 'bomb.yaml'
+    f.write_text('description:\n  ' + _bomb().replace('\n', '\n  ')
+                 + '\nsteps:\n  - motor_angles: [0, 0, 0]\n')
+    with pytest.raises(TrialError, match=rf'^trial file {re.escape(str(f))} line 3: YAML alias '
+                                         r'\*a0 is not allowed'):
+        load_trial(f, LIMITS)
+
+
+def test_any_alias_in_a_trial_file_is_refused(tmp_path):
+    f = tmp_path / 'alias.yaml'
+    f.write_text('steps:\n  - motor_angles: &zero [0, 0, 0]\n  - motor_angles: *zero\n')
+    with pytest.raises(TrialError, match=r'line 3: YAML alias \*zero is not allowed'):
+        load_trial(f, LIMITS)
 
 
 @pytest.mark.parametrize('bad', [np.nan, np.inf])

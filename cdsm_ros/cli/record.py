@@ -33,16 +33,24 @@ def add_parser(sub) -> None:
                    help='stop after S seconds (default: until Ctrl-C)')
     p.add_argument('--recover', metavar='DIR',
                    help='instead of recording: copy what a crashed recording DIR left into '
-                        'a complete bag DIR_recovered (or --output)')
+                        'a complete bag DIR_recovered (or --output) and print the message '
+                        'counts; exits with status 1 when no message could be recovered (a '
+                        'warning on stderr says so)')
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Record until Ctrl-C / --duration; print the counts as JSON."""
     if args.recover:
-        from cdsm_ros.recording import recover_bag
-        path = recover_bag(args.recover, args.output)
-        print_json({'recovered': str(path)})
+        from cdsm_ros.recording.recover import recover
+        result = recover(args.recover, args.output)
+        print_json({'recovered': str(result.path), 'messages': result.messages,
+                    'counts': result.counts})
+        if result.messages == 0:
+            print(f'cdsm record: warning: no complete message found in {args.recover} (the '
+                  'recorder died before its first flush, or the file is cut inside its first '
+                  f'chunk); {result.path} has no messages', file=sys.stderr)
+            return 1
         return 0
     if args.duration is not None and args.duration <= 0:
         raise ValueError(f'--duration {args.duration} is not allowed: it must be > 0 s')

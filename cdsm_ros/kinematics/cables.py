@@ -39,6 +39,21 @@ PAPER_CABLE_ANGLES = (np.pi / 2, 7 * np.pi / 6, 11 * np.pi / 6)
 CABLES_PER_SECTION = 3
 #: Bends below this many ulps of the cable lengths (over d) are rounding noise.
 _NOISE_ULPS = 16
+#: Range of the cable offset d [m]. Below 0.1 mm the cable would run inside the backbone,
+#: and the bend is about (length difference) / d: at d = 0.1 mm a 1 um length error is
+#: already 0.01 rad, at d = 1e-300 m any difference is 1e298 rad (the tip curls onto the
+#: origin). No continuum manipulator has its cables 1 m from the backbone (the paper's d is
+#: 20 mm, large robots a few cm); at d = 1e308 m the solve overflows into a wrong arc length.
+CABLE_OFFSET_MIN, CABLE_OFFSET_MAX = 1e-4, 1.0
+#: Cable angles beta [rad] are in [-4 pi, 4 pi]: an angle in [0, 2 pi) or (-pi, pi] plus up
+#: to one turn of twist added by hand. Far outside it an angle is meaningless (cos(1e300) is
+#: rounding noise, the geometry a wrong one) and is a unit or typing mistake (degrees from
+#: 12.6 deg up are refused as rad).
+CABLE_ANGLE_MAX = 4 * np.pi
+#: Largest cable length [m]. The longest cable-driven continuum robots (snake arms) are a
+#: few metres to about 10 m: 100 m leaves a factor of ten and keeps every product of the
+#: solve finite (1e300 m overflows it into a false "impossible geometry").
+CABLE_LENGTH_MAX = 100.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,9 +63,15 @@ class CableGeometry:
     Attributes
     ----------
     cable_offset : numpy.ndarray, shape (n_sections,)
-        d [m] of each section's cables, > 0.
+        d [m] of each section's cables, in [CABLE_OFFSET_MIN, CABLE_OFFSET_MAX] = [1e-4, 1].
     cable_angles : numpy.ndarray, shape (n_sections, 3)
-        beta [rad] of each section's cables, from the base x axis.
+        beta [rad] of each section's cables, from the base x axis, in [-4 pi, 4 pi].
+
+    Raises
+    ------
+    ValueError
+        Wrong counts, or an offset or angle outside its range (the message names the value,
+        its unit and the range), or two cables of a section at the same angle.
     """
 
     cable_offset: np.ndarray
@@ -68,12 +89,17 @@ class CableGeometry:
                 f'({CABLES_PER_SECTION * n} for {n} section(s)), got {angles.size}')
         angles = angles.reshape(n, CABLES_PER_SECTION)
         for k, d in enumerate(offset):
-            if not np.isfinite(d) or d <= 0:
+            if not CABLE_OFFSET_MIN <= d <= CABLE_OFFSET_MAX:      # also refuses NaN
                 raise ValueError(
-                    f'cable_offset[{k}] = {float(d)!r} m is not allowed: it must be finite '
-                    'and > 0')
-        if not np.all(np.isfinite(angles)):
-            raise ValueError(f'cable_angles must be finite, got {angles.tolist()} rad')
+                    f'cable_offset[{k}] = {float(d)!r} m is not allowed: it must be in '
+                    f'[{CABLE_OFFSET_MIN:g}, {CABLE_OFFSET_MAX:g}] m')
+        for i, beta in enumerate(angles.reshape(-1)):
+            if not -CABLE_ANGLE_MAX <= beta <= CABLE_ANGLE_MAX:    # also refuses NaN
+                k, c = divmod(i, CABLES_PER_SECTION)
+                raise ValueError(
+                    f'cable_angles[{i}] = {float(beta)!r} rad (section {k + 1}, cable {c + 1}) '
+                    'is not allowed: cable_angles must be finite and in [-4 pi, 4 pi] = '
+                    f'[{-CABLE_ANGLE_MAX:.6g}, {CABLE_ANGLE_MAX:.6g}] rad')
         for k in range(n):
             # The three cables must not be at the same place: any two angles must differ
             # (mod 2 pi), otherwise the section's three lengths are not independent.
@@ -101,8 +127,12 @@ class CableGeometry:
     @classmethod
     def uniform(cls, section_count: int, cable_offset: float = 0.020,
                 twist_per_section: float = np.pi / 3) -> 'CableGeometry':
-        """N sections, each with the paper's pattern turned by ``twist_per_section`` [rad]."""
-        angles = [np.add(PAPER_CABLE_ANGLES, k * twist_per_section) for k in range(section_count)]
+        """N sections, each with the paper's pattern turned by ``twist_per_section`` [rad].
+
+        The angles are wrapped into [0, 2 pi) so that any number of sections stays in range.
+        """
+        angles = [np.mod(np.add(PAPER_CABLE_ANGLES, k * twist_per_section), 2 * np.pi)
+                  for k in range(section_count)]
         return cls(np.full(section_count, cable_offset), np.array(angles))
 
     @property
@@ -127,13 +157,13 @@ def _check_lengths(lengths, geometry: CableGeometry) -> np.ndarray:
         raise ValueError(
             f'expected {geometry.n_cables} cable lengths ({CABLES_PER_SECTION} per section for '
             f'{geometry.n_sections} section(s)) in the last axis, got shape {q.shape}')
-    bad = ~np.isfinite(q) | (q <= 0)
+    bad = ~((q > 0) & (q <= CABLE_LENGTH_MAX))          # also NaN
     if np.any(bad):
         index = tuple(int(i) for i in np.argwhere(bad)[0])
         sample = f' (sample {index[:-1]})' if q.ndim > 1 else ''
         raise ValueError(
             f'cable length L{index[-1] + 1} = {float(q[index])!r} m{sample} is not allowed: '
-            'cable lengths must be finite and > 0')
+            f'cable lengths must be finite and > 0 and <= {CABLE_LENGTH_MAX:g} m')
     return q
 
 
@@ -159,7 +189,8 @@ def solve_lengths(lengths, geometry: CableGeometry) -> Tuple[Configuration, np.n
     Raises
     ------
     ValueError
-        For the wrong number of lengths, or lengths that are non-finite or <= 0.
+        For the wrong number of lengths, or lengths that are non-finite, <= 0 or above
+        ``CABLE_LENGTH_MAX`` (100 m).
     """
     q = _check_lengths(lengths, geometry)
     n = geometry.n_sections
@@ -215,7 +246,7 @@ def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuratio
     Raises
     ------
     ValueError
-        Wrong count, non-finite or non-positive lengths, or lengths no robot of this
+        Wrong count, non-finite, non-positive or above 100 m lengths, or lengths no robot of this
         geometry can have (a section of non-positive length, or ``kappa * d >= 1``); the
         message names the offending lengths.
     """
@@ -307,9 +338,14 @@ def geometry_from_params(section_count: int, cable_offset: Sequence[float],
     section_count : int
         ``robot.section_count``, >= 1.
     cable_offset : sequence of float, length section_count
-        ``robot.cable_offset`` [m].
+        ``robot.cable_offset`` [m], each in [1e-4, 1].
     cable_angles : sequence of float, length 3 * section_count
-        ``robot.cable_angles`` [rad], section-major.
+        ``robot.cable_angles`` [rad], section-major, each in [-4 pi, 4 pi].
+
+    Raises
+    ------
+    ValueError
+        Counts that disagree, or a value that :class:`CableGeometry` refuses.
     """
     if int(section_count) != section_count or section_count < 1:
         raise ValueError(f'robot.section_count = {section_count!r} is not allowed: it must be '

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import numbers
 from typing import Any, Dict, List, Mapping, NamedTuple
 
 import numpy as np
@@ -14,6 +15,15 @@ import numpy as np
 from cdsm_ros.kinematics.cables import CableGeometry, configuration_from_lengths
 from cdsm_ros.kinematics.cables import geometry_from_params, PAPER_CABLE_ANGLES
 from cdsm_ros.kinematics.pcc import backbone_transforms, Configuration, section_transforms
+
+#: Largest ``robot.backbone_samples`` (poses per section). The kinematics node's cost per
+#: input is about linear in the backbone poses (building the Path message dominates):
+#: measured on this project's 2-core machine for 3 sections, 2.8 ms per message at 50 samples
+#: (5.5 ms with RViz markers subscribed), 5.4 ms at 100 (10 ms with markers) and 9.5 ms at
+#: 200, against the 10 ms period of a 100 Hz input. 50 keeps the node under 30 % of a core
+#: at 100 Hz (under 60 % with markers) and still draws a smooth arc (a bend of 1.5 rad is
+#: 0.03 rad per pose).
+BACKBONE_SAMPLES_MAX = 50
 
 #: Defaults of the ``robot.*`` parameters: the paper's robot (equal to config/cdsm.yaml).
 ROBOT_DEFAULTS: Dict[str, Any] = {
@@ -59,7 +69,7 @@ class RobotModel:
     cable_names : list of str, length n_cables
         Names of the cables (in sensor_msgs/JointState), section-major.
     backbone_samples : int
-        Backbone poses per section.
+        Backbone poses per section, in [1, BACKBONE_SAMPLES_MAX] = [1, 50].
     """
 
     geometry: CableGeometry
@@ -74,10 +84,14 @@ class RobotModel:
                              f'{self.geometry.n_cables}')
         if len(set(names)) != len(names) or not all(isinstance(n, str) and n for n in names):
             raise ValueError(f'robot.cable_names must be distinct non-empty strings, got {names}')
-        if int(self.backbone_samples) != self.backbone_samples or self.backbone_samples < 1:
+        samples = self.backbone_samples
+        if isinstance(samples, bool) or not isinstance(samples, numbers.Real) \
+                or not float(samples).is_integer() or not 1 <= samples <= BACKBONE_SAMPLES_MAX:
             raise ValueError(f'robot.backbone_samples = {self.backbone_samples!r} is not '
-                             'allowed: it must be an integer >= 1')
+                             f'allowed: it must be an integer in [1, {BACKBONE_SAMPLES_MAX}] '
+                             '(poses per section; more cannot keep up with a 100 Hz input)')
         object.__setattr__(self, 'cable_names', names)
+        object.__setattr__(self, 'backbone_samples', int(self.backbone_samples))
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> 'RobotModel':
@@ -91,7 +105,8 @@ class RobotModel:
             names = [f'cable_{i + 1}' for i in range(3 * int(count))]
         geometry = geometry_from_params(count, list(p['robot.cable_offset']),
                                         list(p['robot.cable_angles']))
-        return cls(geometry, list(names), int(p['robot.backbone_samples']))
+        # Not int() here: 20.5 must be refused, not truncated.
+        return cls(geometry, list(names), p['robot.backbone_samples'])
 
     def forward(self, lengths, backbone: bool = True) -> ForwardResult:
         """Cable lengths -> configuration, section frames and (optionally) backbone.

@@ -3,7 +3,9 @@
 On a ROS install ``ros2 bag reindex DIR`` rebuilds metadata.yaml in place (it finds the
 ``<name>_0.mcap`` / ``<name>_0.db3`` files that :class:`~cdsm_ros.recording.BagWriter` writes).
 Without rosbag2, :func:`recover_bag` copies every message that reached the disk into a new,
-complete bag (the broken one is left untouched).
+complete bag (the broken one is left untouched). :func:`recover` does the same and also says
+how many messages it found: a file cut before its first complete chunk holds none, which is
+a failed recovery (logged as a warning; ``cdsm record --recover`` exits with status 1).
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 import sqlite3
-from typing import Iterator, List, Optional, Tuple, Union
+import struct
+from typing import Dict, Iterator, List, NamedTuple, Optional, Tuple, Union
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
@@ -41,7 +44,7 @@ def _mcap_records(path: Path) -> Tuple[List[_Topic], Iterator[_Msg]]:
                 elif isinstance(record, Message) and record.channel_id in channels:
                     messages.append((channels[record.channel_id], record.log_time,
                                      bytes(record.data)))
-        except (McapError, EOFError, ValueError) as exc:
+        except (McapError, EOFError, ValueError, struct.error) as exc:
             # A crash cuts the file in the middle of a record: everything before it counts.
             _log.info('%s ends in a cut record (%s): keeping %d messages', path, exc,
                       len(messages))
@@ -64,6 +67,26 @@ def _sqlite_records(path: Path) -> Tuple[List[_Topic], Iterator[_Msg]]:
     return [(r[1], r[2], r[3] or '') for r in rows], iter(messages)
 
 
+class Recovery(NamedTuple):
+    """What a recovery wrote.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The recovered bag directory.
+    counts : dict of str to int
+        Messages copied per topic (topics without messages are absent).
+    """
+
+    path: Path
+    counts: Dict[str, int]
+
+    @property
+    def messages(self) -> int:
+        """Total number of messages copied (0: nothing was recovered)."""
+        return sum(self.counts.values())
+
+
 def recover_bag(path: Union[str, Path], output: Optional[Union[str, Path]] = None) -> Path:
     """Copy what a crashed recording left into a complete bag.
 
@@ -77,7 +100,32 @@ def recover_bag(path: Union[str, Path], output: Optional[Union[str, Path]] = Non
     Returns
     -------
     pathlib.Path
-        The recovered bag.
+        The recovered bag (see :func:`recover` for the message counts).
+
+    Raises
+    ------
+    ValueError
+        No storage file, several, or one that cannot be read.
+    """
+    return recover(path, output).path
+
+
+def recover(path: Union[str, Path], output: Optional[Union[str, Path]] = None) -> Recovery:
+    """Copy what a crashed recording left into a complete bag; say how much that was.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The broken bag directory (one ``.mcap`` or ``.db3`` storage file).
+    output : str or pathlib.Path, optional
+        New bag directory (default ``<path>_recovered``); must not exist.
+
+    Returns
+    -------
+    Recovery
+        The recovered bag and its message counts per topic. When no complete message was
+        found the bag is still written (with the topics found, if any) and a warning is
+        logged: the caller decides whether that is a failure.
 
     Raises
     ------
@@ -97,5 +145,10 @@ def recover_bag(path: Union[str, Path], output: Optional[Union[str, Path]] = Non
             bag.add_topic(topic, msgtype, parse_qos(qos) if qos else [])
         for topic, stamp, data in messages:
             bag.write(topic, stamp, data)
-    _log.info('recovered %d messages from %s into %s', sum(bag.counts.values()), path, output)
-    return output
+    result = Recovery(output, {t: n for t, n in bag.counts.items() if n})
+    if result.messages == 0:
+        _log.warning('no complete message found in %s (%s): %s has %d topic(s) and no '
+                     'message', path, files[0].name, output, len(topics))
+    else:
+        _log.info('recovered %d messages from %s into %s', result.messages, path, output)
+    return result

@@ -11,19 +11,25 @@ from typing import Dict, Iterable, Optional
 from rclpy.node import Node
 
 from cdsm_ros.actuation.config import PREFIX, RANGES, SPEC
-from cdsm_ros.kinematics.model import ROBOT_DEFAULTS
+from cdsm_ros.kinematics.cables import CABLE_ANGLE_MAX, CABLE_OFFSET_MAX, CABLE_OFFSET_MIN
+from cdsm_ros.kinematics.model import BACKBONE_SAMPLES_MAX, ROBOT_DEFAULTS
 from cdsm_ros.ros.node_support import declare
 
-#: Description (with unit), minimum and maximum of each ``robot.*`` parameter.
+#: Description (with unit), minimum and maximum of each ``robot.*`` parameter: the ranges of
+#: the model (:mod:`cdsm_ros.kinematics.cables`, :mod:`~cdsm_ros.kinematics.model`). For the
+#: arrays the range goes into ``additional_constraints`` and the model checks the elements.
 ROBOT_DESCRIPTIONS = {
     'robot.section_count': ('number of constant-curvature sections', 1, 64),
     'robot.cable_offset': ('distance d of the cables from the backbone, one per section [m]',
-                           0.0, None),
+                           CABLE_OFFSET_MIN, CABLE_OFFSET_MAX),
     'robot.cable_angles': ('angle of each cable around the backbone from the base x axis, '
-                           'three per section, section-major [rad]', None, None),
+                           'three per section, section-major [rad]', -CABLE_ANGLE_MAX,
+                           CABLE_ANGLE_MAX),
     'robot.cable_names': ('names of the cables in cable_lengths (JointState), section-major',
                           None, None),
-    'robot.backbone_samples': ('poses per section in the backbone path', 1, 10000),
+    'robot.backbone_samples': ('poses per section in the backbone path (at most '
+                               f'{BACKBONE_SAMPLES_MAX}: the node keeps up with 100 Hz input)',
+                               1, BACKBONE_SAMPLES_MAX),
 }
 
 

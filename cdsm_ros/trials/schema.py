@@ -40,7 +40,8 @@ exact actuator-space inverse (:func:`~cdsm_ros.kinematics.cables.lengths_from_co
 Every target is checked against the robot (:class:`~cdsm_ros.trials.limits.TrialLimits`):
 motor angle limits, the spool's cable length range and the PCC model's validity. A refusal is
 a :class:`TrialError` naming the file, the step (1-based, as in the file), the field, the value
-and what is allowed.
+and what is allowed. A trial has at most :data:`MAX_STEPS` (10,000) explicit steps once every
+``points``, ``count`` and ``repeat`` is expanded. YAML aliases (``*name``) are refused.
 """
 
 from __future__ import annotations
@@ -64,8 +65,12 @@ TOP_KEYS = {'name', 'description', 'length_unit', 'angle_unit', 'ramp_time', 'ho
             'repeat', 'steps'}
 LENGTH_UNITS = {'m': 1.0, 'mm': 1e-3}
 ANGLE_UNITS = {'rad': 1.0, 'deg': math.pi / 180.0}
-#: A trial longer than this many explicit steps is refused (a typo in ``points``).
-MAX_STEPS = 100000
+#: A trial longer than this many explicit steps, after every ``points``, ``count`` and
+#: ``repeat`` is expanded, is refused: it is a typo (``repeat: 100000``), not a plan. 10,000
+#: steps are hours of motion at the usual ramp + hold of 1 to 2 s per step, and checking
+#: them stays short (measured here: 2.5 s for 10,000 generated bend or random targets, each
+#: checked against the model; 1 ms for repeats of one target).
+MAX_STEPS = 10000
 
 
 class TrialError(ValueError):
