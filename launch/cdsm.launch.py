@@ -2,67 +2,95 @@
 
 Arguments
 ---------
-params_file : path
-    One params file for every node (default: this package's config/cdsm.yaml).
-namespace : str
-    Namespace of every node and topic (default: none).
-use_sim : bool
-    True: the motor simulator runs as its own process (``motor_sim_node``) on the SocketCAN
-    channel ``sim_channel`` (default ``vcan0``), and the actuator node talks to it there.
-    False: the actuator node uses the CAN settings of the params file (e.g. config/
-    cdsm_hardware.yaml: socketcan on can0, drives disabled until ``~/enable``).
-sim_channel : str
-    SocketCAN channel for the simulation (create it with ``sudo ip link add dev vcan0 type
-    vcan && sudo ip link set up vcan0``).
+use_sim : bool (default true)
+    true: simulated drives. With ``sim_channel`` empty (the default) they run inside the
+    actuator process on python-can's ``virtual`` bus: nothing to set up. With
+    ``sim_channel`` naming a SocketCAN channel (``vcan0``) they run as their own process
+    (``motor_sim_node``) on that channel and the actuator talks to them there.
+    false: real drives, with the CAN settings of the params file and no simulator.
+params_file : path (default: config/cdsm.yaml with use_sim, config/cdsm_hardware.yaml without)
+    One params file for every node.
+sim_channel : str (default '')
+    SocketCAN channel of a simulation in its own process (create one with ``sudo ip link
+    add dev vcan0 type vcan && sudo ip link set up vcan0``).
+namespace : str (default '')
+    Namespace of every node and topic.
+frame_prefix : str (default '')
+    Prepended to every frame id (``arm1/`` -> ``arm1/cdsm_base``), so that two arms in two
+    namespaces do not collide in RViz.
+log_level : str (default info)
+    debug | info | warn | error | fatal, for every node.
+
+When a CAN node (the actuator, or the simulator process) exits, the whole launch shuts
+down: a robot whose driver died must not go on looking alive (respawning it would re-arm
+drives behind the user's back).
 
 Example::
 
-    ros2 launch cdsm_ros cdsm.launch.py use_sim:=true
-    ros2 launch cdsm_ros cdsm.launch.py use_sim:=false \
-        params_file:=$(ros2 pkg prefix cdsm_ros)/share/cdsm_ros/config/cdsm_hardware.yaml
+    ros2 launch cdsm_ros cdsm.launch.py
+    ros2 launch cdsm_ros cdsm.launch.py namespace:=arm1 frame_prefix:=arm1/
+    ros2 launch cdsm_ros cdsm.launch.py use_sim:=false     # config/cdsm_hardware.yaml, can0
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition, UnlessCondition
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+_TRUE = ('true', '1', 'yes', 'on')
+
+
+def _nodes(context, *args, **kwargs):
+    """Resolve the arguments and return the node actions."""
+    share = get_package_share_directory('cdsm_ros')
+    use_sim = LaunchConfiguration('use_sim').perform(context).strip().lower() in _TRUE
+    params = LaunchConfiguration('params_file').perform(context) or os.path.join(
+        share, 'config', 'cdsm.yaml' if use_sim else 'cdsm_hardware.yaml')
+    channel = LaunchConfiguration('sim_channel').perform(context)
+    namespace = LaunchConfiguration('namespace').perform(context)
+    prefix = {'frame_prefix': LaunchConfiguration('frame_prefix').perform(context)}
+    level = LaunchConfiguration('log_level').perform(context)
+
+    def node(executable, extra=(), on_exit=None):
+        return Node(package='cdsm_ros', executable=executable, name=executable,
+                    namespace=namespace, parameters=[params, *extra], output='screen',
+                    arguments=['--ros-args', '--log-level', level],
+                    # No ANSI colour codes in the launch log files.
+                    additional_env={'RCUTILS_COLORIZED_OUTPUT': '0'}, on_exit=on_exit)
+
+    stop = [Shutdown(reason='a CAN node exited: the whole suite stops')]
+    if not use_sim:
+        actuators = [node('actuator_node', [{'actuation.simulate': False}], stop)]
+    elif not channel:
+        actuators = [node('actuator_node', [{'actuation.interface': 'virtual',
+                                             'actuation.simulate': True}], stop)]
+    else:
+        can = {'actuation.interface': 'socketcan', 'actuation.channel': channel}
+        actuators = [node('motor_sim_node', [can], stop),
+                     node('actuator_node', [{**can, 'actuation.simulate': False}], stop)]
+    return actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix])]
 
 
 def generate_launch_description() -> LaunchDescription:
     """Describe the suite: actuator, simulator (optional), kinematics and workspace nodes."""
-    default_params = os.path.join(get_package_share_directory('cdsm_ros'), 'config',
-                                  'cdsm.yaml')
-    params = LaunchConfiguration('params_file')
-    namespace = LaunchConfiguration('namespace')
-    use_sim = LaunchConfiguration('use_sim')
-    channel = LaunchConfiguration('sim_channel')
-    # In simulation the drives live in another process, so the bus must be a real
-    # (virtual) SocketCAN device rather than python-can's in-process `virtual` interface.
-    sim_can = {'actuation.interface': 'socketcan', 'actuation.channel': channel,
-               'actuation.simulate': False, 'actuation.enable_on_start': True}
-
-    def node(executable, condition=None, extra=()):
-        return Node(package='cdsm_ros', executable=executable, name=executable,
-                    namespace=namespace, parameters=[params, *extra], output='screen',
-                    emulate_tty=True, condition=condition)
-
     return LaunchDescription([
-        DeclareLaunchArgument('params_file', default_value=default_params,
-                              description='params file for every node'),
+        DeclareLaunchArgument('use_sim', default_value='true',
+                              description='simulated drives (true) or real ones (false)'),
+        DeclareLaunchArgument('params_file', default_value='',
+                              description='params file for every node (default: '
+                                          'config/cdsm.yaml, or cdsm_hardware.yaml without '
+                                          'use_sim)'),
+        DeclareLaunchArgument('sim_channel', default_value='',
+                              description='SocketCAN channel of a simulator in its own '
+                                          "process ('': in the actuator, virtual bus)"),
         DeclareLaunchArgument('namespace', default_value='',
                               description='namespace of the nodes and topics'),
-        DeclareLaunchArgument('use_sim', default_value='true',
-                              description='run the motor simulator on sim_channel'),
-        DeclareLaunchArgument('sim_channel', default_value='vcan0',
-                              description='SocketCAN channel of the simulation'),
-        node('motor_sim_node', IfCondition(use_sim),
-             [{'actuation.interface': 'socketcan', 'actuation.channel': channel}]),
-        node('actuator_node', IfCondition(use_sim), [sim_can]),
-        node('actuator_node', UnlessCondition(use_sim)),
-        node('kinematics_node'),
-        node('workspace_node'),
+        DeclareLaunchArgument('frame_prefix', default_value='',
+                              description='prefix of every frame id (e.g. arm1/)'),
+        DeclareLaunchArgument('log_level', default_value='info',
+                              description='debug | info | warn | error | fatal'),
+        OpaqueFunction(function=_nodes),
     ])

@@ -122,7 +122,9 @@ def test_parameters_are_declared_with_descriptors(rig):
     for name in list(DEFAULTS) + ['robot.cable_names']:
         full = name if name.startswith('robot.') else 'actuation.' + name
         desc = rig.node.describe_parameter(full)
-        assert desc.description and desc.read_only, full
+        # zero_angle: writable by the node only (~/zero stores the new zero; a guard refuses
+        # everyone else, see the test of ~/zero).
+        assert desc.description and desc.read_only == (full != 'actuation.zero_angle'), full
     assert rig.node.describe_parameter('actuation.control_rate').floating_point_range
 
 
@@ -448,3 +450,29 @@ def test_parameter_type_and_range_errors_are_one_clear_value_error(ros, name, va
     with pytest.raises(ValueError, match=match):
         ActuatorNode(context=ros.context, parameter_overrides=overrides(
             {'actuation.channel': f'test-{uuid.uuid4().hex}', name: value}))
+
+
+def test_zero_stores_the_new_zero_angle_and_refuses_a_direct_set(rig):
+    from rclpy.parameter import Parameter
+    rig.publish('motor_commands', [1.0, -0.5, 0.25])
+    rig.wait_lengths([0.075, 0.090, 0.0825])
+    assert rig.call('zero').success
+    stored = rig.node.get_parameter('actuation.zero_angle').value
+    assert np.allclose(stored, [1.0, -0.5, 0.25], atol=1e-6)     # `ros2 param dump` saves it
+    result = rig.node.set_parameters([Parameter('actuation.zero_angle', value=[0.0] * 3)])[0]
+    assert not result.successful and 'only through ~/zero' in result.reason
+    assert np.allclose(rig.node.spool.zero_angle, stored)
+
+
+def test_diagnostics_names_carry_the_namespace(ros):
+    channel = f'test-{uuid.uuid4().hex}'
+    node = ros.add(ActuatorNode(context=ros.context, namespace='arm1',
+                                parameter_overrides=overrides({**FAST,
+                                                               'actuation.channel': channel})))
+    diags = []
+    ros.node('ns_probe').create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    ros.spin_until(lambda: diags, what='diagnostics')
+    names = {s.name for s in diags[-1].status}
+    assert {'/arm1/actuator_node: motor_1', '/arm1/actuator_node: can bus',
+            '/arm1/actuator_node: safety'} <= names
+    assert node.get_fully_qualified_name() == '/arm1/actuator_node'

@@ -72,3 +72,17 @@ def test_every_params_file_parses_with_the_same_names():
     assert hardware['actuation']['interface'] == 'socketcan'
     assert hardware['actuation']['channel'] == 'can0'
     assert hardware['actuation']['enable_on_start'] is False
+
+
+def test_the_venv_share_directory_is_real_directories_of_links(tmp_path):
+    """ros2launch's walk does not follow a symlinked directory: the launch file must be found."""
+    import os
+    import subprocess
+    prefix = tmp_path / 'venv'
+    (prefix / 'bin').mkdir(parents=True)
+    subprocess.run([sys.executable, str(REPO / 'tools' / 'install_ros_layout.py'), str(prefix)],
+                   check=True, capture_output=True)
+    share = prefix / 'share' / 'cdsm_ros'
+    assert not (share / 'launch').is_symlink() and not (share / 'config').is_symlink()
+    walked = {f for _, _, files in os.walk(share) for f in files}
+    assert {'cdsm.launch.py', 'cdsm.yaml', 'circle.yaml'} <= walked

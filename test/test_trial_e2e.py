@@ -227,7 +227,7 @@ class FakeActuator:
 
     def _tick(self):
         if self.diagnose:
-            status = DiagnosticStatus(name='actuator_node: can bus', values=[
+            status = DiagnosticStatus(name='/actuator_node: can bus', values=[
                 KeyValue(key='enabled', value=self.enabled),
                 KeyValue(key='refused_commands', value='0')])
             self.diag.publish(DiagnosticArray(status=[status]))
@@ -271,4 +271,4 @@ def test_runner_without_diagnostics_says_so(ros):
     runner = runner_for(ros, LONG, state_timeout=0.5)
     ros.spin_until(lambda: runner.done, timeout=20.0, what='runner refused')
     assert not runner.ok and runner.published == 0
-    assert "no /diagnostics status 'actuator_node: can bus'" in runner.error
+    assert "no /diagnostics status '/actuator_node: can bus'" in runner.error

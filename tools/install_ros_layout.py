@@ -3,7 +3,9 @@
 ``pip install -e .`` puts console scripts in ``<venv>/bin``; ``ros2 run`` looks in
 ``<prefix>/lib/<package>/`` and ``get_package_share_directory`` needs the ament index marker
 and ``share/<package>``. This script adds both, pointing back at the source tree, so the
-editable install behaves like a colcon ``--symlink-install``.
+editable install behaves like a colcon ``--symlink-install``: real directories holding
+symlinks to the files (ros2launch's walk of the share directory does not follow a
+symlinked directory, so ``ros2 launch cdsm_ros cdsm.launch.py`` would find nothing).
 
 Usage: ``python tools/install_ros_layout.py VENV``
 """
@@ -27,6 +29,25 @@ def _link(target: Path, link: Path) -> None:
     link.symlink_to(target)
 
 
+def _mirror(source: Path, target: Path) -> None:
+    """Make ``target`` a real directory tree of symlinks to the files under ``source``."""
+    if target.is_symlink() or target.is_file():
+        target.unlink()            # an older layout linked the whole directory
+    target.mkdir(parents=True, exist_ok=True)
+    wanted = {path.relative_to(source) for path in source.rglob('*')}
+    for path in sorted(target.rglob('*'), reverse=True):   # stale entries go
+        if path.relative_to(target) not in wanted:
+            if path.is_dir() and not path.is_symlink():
+                path.rmdir()
+            else:
+                path.unlink()
+    for rel in sorted(wanted):
+        if (source / rel).is_dir():
+            (target / rel).mkdir(parents=True, exist_ok=True)
+        else:
+            _link(source / rel, target / rel)
+
+
 def main(argv: list[str]) -> int:
     """Create ``lib/cdsm_ros`` wrappers and the ``share`` tree under the venv in ``argv[1]``."""
     if len(argv) != 2:
@@ -45,8 +66,9 @@ def main(argv: list[str]) -> int:
             f'import sys\nfrom {module} import {func}\nsys.exit({func}())\n')
         wrapper.chmod(0o755)
     share = prefix / 'share' / PACKAGE
-    for name in ('package.xml', 'config', 'launch'):
-        _link(SOURCE / name, share / name)
+    _link(SOURCE / 'package.xml', share / 'package.xml')
+    for name in ('config', 'launch'):
+        _mirror(SOURCE / name, share / name)
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
     marker.parent.mkdir(parents=True, exist_ok=True)
     marker.touch()

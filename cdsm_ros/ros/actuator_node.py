@@ -37,15 +37,17 @@ from typing import Callable, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from cdsm_ros import topics
-from cdsm_ros.actuation.config import ActuationConfig
+from cdsm_ros.actuation.config import ActuationConfig, SPEC as ACTUATION_SPEC
 from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.actuation.safety import DriveFault, FaultKind, judge
@@ -91,7 +93,13 @@ class ActuatorNode(Node):
             raise
 
     def _setup(self) -> None:
-        params = declare_actuation_parameters(self)
+        # zero_angle is writable only for the node itself: ~/zero stores the new zero there,
+        # so that `ros2 param get/dump` show (and save) the calibration in use.
+        params = declare_actuation_parameters(
+            self, [n for n in ACTUATION_SPEC if n != 'zero_angle'])
+        params.update(declare_actuation_parameters(self, ['zero_angle'], read_only=False))
+        self._storing_zero = False
+        self.add_on_set_parameters_callback(self._guard_zero_angle)
         self.cable_names = list(declare(
             self, 'robot.cable_names', DEFAULT_CABLE_NAMES,
             'cable names in sensor_msgs/JointState, one per motor, same order', read_only=True))
@@ -257,7 +265,8 @@ class ActuatorNode(Node):
         proto = self.bus.protocol
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
-        prefix = f'{self.get_name()}: '
+        # The fully qualified name: two arms in two namespaces must not collide here.
+        prefix = f'{self.get_fully_qualified_name()}: '
         for name, s in zip(self.motor_names, states):
             mine = [f for f in faults if f.node_id == s.node_id]
             mine += [f for f in status.faults if f.node_id == s.node_id
@@ -347,6 +356,7 @@ class ActuatorNode(Node):
     def _on_zero(self, request: Trigger.Request, response: Trigger.Response):
         def zero() -> str:
             positions, spool = self.controller.zero()
+            self._store_zero(positions)
             lo, hi = spool.length_range()
             message = ('zero angles set to ' + ', '.join(
                 f'{n}={p:.6f} rad' for n, p in zip(self.motor_names, positions))
@@ -357,6 +367,22 @@ class ActuatorNode(Node):
             self.get_logger().info(message)
             return message
         return self._answer(response, zero)
+
+    def _guard_zero_angle(self, params: List[Parameter]) -> SetParametersResult:
+        if self._storing_zero or all(p.name != 'actuation.zero_angle' for p in params):
+            return SetParametersResult(successful=True)
+        return SetParametersResult(
+            successful=False, reason='actuation.zero_angle changes only through ~/zero (the '
+                                     'drives must be where the new zero says): call ~/zero, '
+                                     'or restart with a new params file')
+
+    def _store_zero(self, positions) -> None:
+        self._storing_zero = True
+        try:
+            self.set_parameters([Parameter('actuation.zero_angle',
+                                           value=[float(p) for p in positions])])
+        finally:
+            self._storing_zero = False
 
     def _on_clear_errors(self, request: Trigger.Request, response: Trigger.Response):
         return self._answer(response, self.controller.clear_errors)
