@@ -108,7 +108,8 @@ def test_stale_when_a_drive_goes_silent_and_fresh_again(sim, bus):
     wait_until(lambda: fresh(bus))
     sim.silence(2)
     assert wait_until(lambda: bus.stale(), what='stale motor') == [2]
-    assert bus.state(2).is_stale(TIMEOUT)
+    # Heartbeats and encoder frames age apart: either may be the first past the timeout.
+    wait_until(lambda: bus.state(2).is_stale(TIMEOUT), what='no encoder frame from motor 2')
     sim.silence(2, False)
     wait_until(lambda: fresh(bus), what='motor 2 back')
 
@@ -375,3 +376,15 @@ def test_simulator_ignores_non_finite_setpoints(sim, bus, raw, value):
     assert sim.motor(1).input_pos == pytest.approx(before[0])
     bus.set_positions([0.5, -0.2, 0.3])       # still alive and tracking
     wait_until(lambda: abs(sim.positions()[0] - 0.5) < 1e-6, what='tracking after NaN')
+
+
+def test_a_can_interface_that_does_not_open_says_how_to_fix_it():
+    from cdsm_ros.actuation.motor_bus import open_hint
+    assert 'modprobe can_raw' in open_hint('socketcan', 'can0', OSError(97, 'no family'))
+    assert 'ip link add dev vcan0 type vcan' in open_hint('socketcan', 'vcan0',
+                                                          OSError(19, 'No such device'))
+    assert 'ip link set can0 up type can' in open_hint('socketcan', 'can0',
+                                                       OSError(19, 'No such device'))
+    assert open_hint('virtual', 'x', OSError(19, 'x')) == ''
+    with pytest.raises(MotorBusError, match=r"channel 'can0'.*(modprobe|ip link)"):
+        MotorBus([1], interface='socketcan', channel='can0')

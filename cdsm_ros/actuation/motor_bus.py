@@ -115,6 +115,23 @@ class BusStats:
     receive_errors: int
 
 
+def open_hint(interface: str, channel: str, exc: BaseException) -> str:
+    """Say how to fix a CAN interface that does not open (``''`` when there is no advice)."""
+    errno = getattr(exc, 'errno', None) or getattr(exc.__cause__, 'errno', None)
+    if interface != 'socketcan':
+        return ''
+    if errno == 97:          # EAFNOSUPPORT: the kernel has no CAN sockets
+        return ('; this kernel has no SocketCAN (try `sudo modprobe can_raw`), or run the '
+                'simulated drives on the virtual bus (use_sim:=true, actuation.interface: '
+                'virtual)')
+    if errno == 19:          # ENODEV: no such interface
+        if channel.startswith('vcan'):
+            return (f'; create it: sudo ip link add dev {channel} type vcan && '
+                    f'sudo ip link set up {channel}')
+        return f'; bring it up: sudo ip link set {channel} up type can bitrate 1000000'
+    return ''
+
+
 class _Listener(can.Listener):
     """Forward frames to the bus and report receive-thread errors instead of dying."""
 
@@ -219,7 +236,7 @@ class MotorBus:
             except (can.CanError, OSError, ValueError, ImportError) as exc:
                 raise MotorBusError(
                     f'cannot open CAN interface {interface!r} channel {channel!r}: {exc}'
-                ) from exc
+                    + open_hint(interface, channel, exc)) from exc
         self.bus = bus
         try:
             # Kernel filters (socketcan) keep the other nodes' traffic out of this process.

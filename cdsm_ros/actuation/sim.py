@@ -23,6 +23,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import can
 
 from cdsm_ros.actuation.errors import ConfigError, MotorBusError, ProtocolError
+from cdsm_ros.actuation.motor_bus import open_hint
 from cdsm_ros.actuation.protocols import odrive
 from cdsm_ros.actuation.protocols.odrive import AxisState, Cmd, ODriveError
 
@@ -139,7 +140,8 @@ class MotorSimulator:
                 bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False)
             except (can.CanError, OSError, ValueError, ImportError) as exc:
                 raise MotorBusError(
-                    f'simulator cannot open {interface!r} channel {channel!r}: {exc}') from exc
+                    f'simulator cannot open {interface!r} channel {channel!r}: {exc}'
+                    + open_hint(interface, channel, exc)) from exc
         self.bus = bus
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
