@@ -5,7 +5,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 import uuid
 
 from geometry_msgs.msg import PoseStamped
@@ -15,6 +14,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from test_shutdown import assert_clean, Command, new_domain
 
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.kinematics.model import RobotModel
@@ -77,39 +77,16 @@ def test_workspace_service_under_bringup(ros, suite):
     assert response.success and '"reach": 0.105' in response.message
 
 
-def _start(argv, env_extra):
-    env = dict(os.environ, **env_extra)
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=env)
-
-
-def _wait_for(proc, text, timeout):
-    deadline = time.monotonic() + timeout
-    seen = []
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line and proc.poll() is not None:
-            break
-        seen.append(line)
-        if text in line:
-            return seen
-    proc.kill()
-    raise AssertionError(f'{text!r} not seen in {timeout} s; output:\n' + ''.join(seen))
-
-
 def test_bringup_executable_stops_cleanly_on_sigint():
+    # Ctrl-C as the kinematics node logs its start-up line, i.e. while the workspace node is
+    # still being created (it used to be refused by a context rclpy's handler had shut down).
     channel = f'exe_{uuid.uuid4().hex}'
-    proc = _start([str(BIN / 'bringup'), '--ros-args', '-p', f'actuation.channel:={channel}',
-                   '-p', 'workspace.compute_on_start:=false'], {})
-    try:
-        _wait_for(proc, 'cable_1', 30)      # the kinematics node's start-up line
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, out
-    assert 'Traceback' not in out
+    argv = [BIN / 'bringup', '--ros-args', '-p', f'actuation.channel:={channel}',
+            '-p', 'workspace.compute_on_start:=false']
+    with Command(argv, new_domain()) as cmd:
+        cmd.wait_for('cable_1', 30)      # the kinematics node's start-up line
+        cmd.send(signal.SIGINT)
+        assert_clean(cmd, 'bringup: stopped; drives idle')
 
 
 def test_cdsm_run_once_reproduces_the_paper(tmp_path):
@@ -118,7 +95,8 @@ def test_cdsm_run_once_reproduces_the_paper(tmp_path):
                       .replace('channel: cdsm_sim', f'channel: run_{uuid.uuid4().hex}')
                       .replace('compute_on_start: true', 'compute_on_start: false'))
     proc = subprocess.run([str(BIN / 'cdsm'), 'run', '--once', '--params', str(params)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, ROS_DOMAIN_ID=str(new_domain())))
     assert proc.returncode == 0, proc.stderr
     rows = [line.split() for line in proc.stdout.splitlines() if line[:3].strip().isdigit()]
     assert len(rows) == 4
@@ -130,6 +108,7 @@ def test_cdsm_run_once_reproduces_the_paper(tmp_path):
         assert float(row[-2]) == pytest.approx(paper_error, abs=0.005)
     assert 'mean distance from the straight pose: 21.01 mm' in proc.stdout
     assert 'Traceback' not in proc.stderr and 'never retrieved' not in proc.stderr
+    assert proc.stderr.count('cdsm run: stopped; drives idle') == 1, proc.stderr
 
 
 def test_cdsm_run_refuses_a_bad_params_file(tmp_path):

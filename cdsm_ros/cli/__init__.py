@@ -2,6 +2,9 @@
 
 Each subcommand lives in its own module with ``add_parser(subparsers)`` and ``run(args)``;
 ``run`` returns the exit status. Bad input exits with status 2 and one line on stderr.
+``run``, ``trial`` and ``record`` handle Ctrl-C and SIGTERM themselves: an orderly shutdown
+(drives idle, bags closed) and status 0 (:class:`cdsm_ros.ros.node_support.StopRequest`);
+the other commands end with status 130 on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     except ValueError as exc:          # includes UsageError and ParamsFileError
         print(f'cdsm {args.command}: error: {exc}', file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:         # the commands without a ROS shutdown to run
         return 130
     except BrokenPipeError:
         # The reader went away (``cdsm fk ... | head``): stop quietly, like other tools.

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 
@@ -56,37 +55,34 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f'--duration {args.duration} is not allowed: it must be > 0 s')
     output = args.output or time.strftime('cdsm_%Y_%m_%d-%H_%M_%S')
 
-    import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    from cdsm_ros.ros.node_support import init, shutdown, spin_until, StopRequest
     from cdsm_ros.ros.recorder import Recorder
 
     context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
     recorder = None
-    # SIGTERM (kill, systemd) closes the bag like Ctrl-C does.
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
-    try:
-        recorder = Recorder(output, args.topics or None, args.storage, context=context)
-        executor.add_node(recorder)
-        print(f'recording to {output} ({args.storage}); Ctrl-C to stop', file=sys.stderr)
-        end = None if args.duration is None else time.monotonic() + args.duration
+    executor = None
+    # Ctrl-C and SIGTERM (kill, systemd) close the bag the same way, at any moment.
+    with StopRequest() as stop:
+        init(context=context)
         try:
-            while end is None or time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.1)
-        except KeyboardInterrupt:
-            pass
-        counts = recorder.counts
-        path = recorder.close()
-        print_json({'bag': str(path), 'storage': args.storage, 'counts': counts,
-                    'not_seen': [t for t in recorder.topics if t not in counts]})
-        return 0
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        if recorder is not None:
-            executor.remove_node(recorder)
-            recorder.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+            executor = SingleThreadedExecutor(context=context)
+            recorder = Recorder(output, args.topics or None, args.storage, context=context)
+            executor.add_node(recorder)
+            print(f'recording to {output} ({args.storage}); Ctrl-C to stop', file=sys.stderr)
+            end = None if args.duration is None else time.monotonic() + args.duration
+            try:
+                spin_until(executor, lambda: stop.requested or (
+                    end is not None and time.monotonic() >= end))
+            except (KeyboardInterrupt, ExternalShutdownException):
+                pass
+            counts = recorder.counts
+            path = recorder.close()
+            print_json({'bag': str(path), 'storage': args.storage, 'counts': counts,
+                        'not_seen': [t for t in recorder.topics if t not in counts]})
+            return 0
+        finally:
+            shutdown([recorder] if recorder is not None else [], executor, context,
+                     name='cdsm')

@@ -73,62 +73,71 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _play(args, params, trial) -> int:
-    import rclpy
+    """Play (and record); Ctrl-C or SIGTERM stops it at once, closes the bag and exits 0."""
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
+    from cdsm_ros.ros.node_support import init, shutdown, spin_until, StopRequest
     from cdsm_ros.ros.recorder import Recorder
     from cdsm_ros.ros.trial_runner import LIMIT_PARAMS, TrialRunner
 
     context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
     nodes = []
-    try:
-        recorder = None
-        if args.record:
-            recorder = Recorder(args.record, storage=args.storage, context=context)
-            nodes.append(recorder)
-            executor.add_node(recorder)
-        keep = {k: v for k, v in params.items()
-                if k.startswith('robot.') or k[len('actuation.'):] in LIMIT_PARAMS}
-        overrides = [Parameter(k, value=v) for k, v in keep.items()] + [
-            Parameter('publish_rate', value=float(args.rate)),
-            Parameter('start_timeout', value=float(args.timeout)),
-            Parameter('actuator_name', value=str(args.actuator)),
-            Parameter('min_subscribers', value=2 if recorder else 1)]
+    executor = None
+    with StopRequest() as stop:
+        init(context=context)
+        try:
+            executor = SingleThreadedExecutor(context=context)
+            recorder = None
+            if args.record:
+                recorder = Recorder(args.record, storage=args.storage, context=context)
+                nodes.append(recorder)
+                executor.add_node(recorder)
+            keep = {k: v for k, v in params.items()
+                    if k.startswith('robot.') or k[len('actuation.'):] in LIMIT_PARAMS}
+            overrides = [Parameter(k, value=v) for k, v in keep.items()] + [
+                Parameter('publish_rate', value=float(args.rate)),
+                Parameter('start_timeout', value=float(args.timeout)),
+                Parameter('actuator_name', value=str(args.actuator)),
+                Parameter('min_subscribers', value=2 if recorder else 1)]
 
-        def recorder_ready() -> bool:
-            # Start only once the recorder has every topic that has a publisher.
-            recorder.discover()
-            return not recorder.missing()
-        runner = TrialRunner(trial=trial, on_progress=_progress,
-                             ready=recorder_ready if recorder else None,
-                             parameter_overrides=overrides, context=context)
-        nodes.append(runner)
-        executor.add_node(runner)
-        ok = runner.wait(executor)
-        if ok and recorder is not None:
-            # Every setpoint published reaches the bag before it is closed (the runner has
-            # already waited for the actuator's diagnostics after the last one).
-            def recorded() -> int:
-                return sum(recorder.counts.get(t, 0) for t in runner.command_topics)
-            end = time.monotonic() + RECORD_DRAIN_TIMEOUT
-            while recorded() < runner.published and time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
-        sys.stderr.write('\n')
-        if not ok:
-            print(f'cdsm trial: {runner.error}', file=sys.stderr)
-            return 1
-        if recorder is not None:
-            path = recorder.close()
-            print(f'recorded {sum(recorder.counts.values())} messages to {path}',
-                  file=sys.stderr)
-        return 0
-    finally:
-        for node in reversed(nodes):
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+            def recorder_ready() -> bool:
+                # Start only once the recorder has every topic that has a publisher.
+                recorder.discover()
+                return not recorder.missing()
+            runner = TrialRunner(trial=trial, on_progress=_progress,
+                                 ready=recorder_ready if recorder else None,
+                                 parameter_overrides=overrides, context=context)
+            nodes.append(runner)
+            executor.add_node(runner)
+            try:
+                spin_until(executor, lambda: runner.done or stop.requested, 0.05)
+                if runner.ok and recorder is not None:
+                    # Every setpoint published reaches the bag before it is closed (the
+                    # runner has already waited for the actuator's diagnostics after the
+                    # last one).
+                    def recorded() -> int:
+                        return sum(recorder.counts.get(t, 0) for t in runner.command_topics)
+                    end = time.monotonic() + RECORD_DRAIN_TIMEOUT
+                    spin_until(executor, lambda: recorded() >= runner.published
+                               or stop.requested or time.monotonic() >= end, 0.05)
+            except ExternalShutdownException:
+                stop.request()
+            sys.stderr.write('\n')
+            if stop.requested and not runner.done:
+                where = f'at {runner.last.progress()}' if runner.last is not None else \
+                    'before the first setpoint'
+                print(f'cdsm trial: stopped ({stop.reason}) {where}; the actuator holds the '
+                      'last setpoint', file=sys.stderr)
+            elif not runner.ok:
+                print(f'cdsm trial: {runner.error}', file=sys.stderr)
+                return 1
+            if recorder is not None:
+                path = recorder.close()
+                print(f'recorded {sum(recorder.counts.values())} messages to {path}',
+                      file=sys.stderr)
+            return 0
+        finally:
+            # Nodes (the recorder closes its bag if it is still open), then the context.
+            shutdown(nodes, executor, context, name='cdsm')

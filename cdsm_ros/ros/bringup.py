@@ -17,9 +17,7 @@ from __future__ import annotations
 
 from typing import Any, Dict, List, Mapping, Optional
 
-import rclpy
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -27,7 +25,7 @@ from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
 from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
-from cdsm_ros.ros.node_support import NodeThreadsExecutor, STARTUP_ERRORS
+from cdsm_ros.ros.node_support import NodeThreadsExecutor, run_nodes
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node')
@@ -100,25 +98,13 @@ def destroy_nodes(nodes: List[Node]) -> None:
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the suite until Ctrl-C (``ros2 run cdsm_ros bringup``)."""
-    rclpy.init(args=args)
-    nodes: List[Node] = []
-    executor = NodeThreadsExecutor()
-    try:
-        nodes = create_nodes()
-        for node in nodes:
-            executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except STARTUP_ERRORS as exc:
-        rclpy.logging.get_logger('bringup').fatal(str(exc))
-        return 1
-    finally:
-        executor.shutdown()
-        destroy_nodes(nodes)
-        rclpy.try_shutdown()
-    return 0
+    """Run the suite until Ctrl-C or SIGTERM (``ros2 run cdsm_ros bringup``).
+
+    Either signal, at any moment (start-up included), stops the suite in order: executor
+    threads, nodes (the actuator first: drives idle), context; then ``bringup: stopped;
+    drives idle`` on stderr and exit status 0. Status 1 (one FATAL line) if it cannot start.
+    """
+    return run_nodes(create_nodes, args, NodeThreadsExecutor, name='bringup')
 
 
 if __name__ == '__main__':

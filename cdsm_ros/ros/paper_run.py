@@ -29,6 +29,10 @@ SETTLE_SPEED = 1e-5       # m/s: ... and at rest
 HISTORY = 500             # messages kept per topic (5 s of cable_lengths at 100 Hz)
 
 
+class TableCancelled(Exception):
+    """The table was stopped (:meth:`PaperTableRunner.cancel`) before it was complete."""
+
+
 def _stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -40,6 +44,7 @@ class PaperTableRunner(Node):
         super().__init__('paper_table_runner', **kwargs)
         self._names = list(cable_names)
         self._cond = threading.Condition()
+        self._cancelled = False
         self._lengths: Dict[int, JointState] = {}      # recent inputs by stamp [ns]
         self._tips: Dict[int, PoseStamped] = {}        # recent tip poses by stamp [ns]
         self._pub = self.create_publisher(Float64MultiArray, topics.CABLE_LENGTH_COMMANDS, 10)
@@ -64,9 +69,21 @@ class PaperTableRunner(Node):
     def _on_tip(self, msg: PoseStamped) -> None:
         self._store(self._tips, msg)
 
+    def cancel(self) -> None:
+        """Stop the table: a :meth:`measure` waiting (or called later) raises TableCancelled.
+
+        Called from another thread (the shutdown), so the table's thread ends within one
+        condition wait and before the node is destroyed.
+        """
+        with self._cond:
+            self._cancelled = True
+            self._cond.notify_all()
+
     def _wait(self, predicate: Callable[[], object], deadline: float, what: str):
         with self._cond:
             while True:
+                if self._cancelled:
+                    raise TableCancelled(f'stopped while waiting for {what}')
                 value = predicate()
                 if value:
                     return value
@@ -82,11 +99,23 @@ class PaperTableRunner(Node):
         -------
         dict
             ``measured`` cable lengths [m], ``tip`` position [m], ``stamp_ns`` of the input.
+
+        Raises
+        ------
+        TimeoutError
+            No settled measurement within ``timeout`` s.
+        TableCancelled
+            :meth:`cancel` was called.
         """
         deadline = time.monotonic() + timeout
         self._wait(lambda: self._pub.get_subscription_count() > 0, deadline,
                    'the actuator node to subscribe to cable_length_commands')
-        self._pub.publish(Float64MultiArray(data=[float(v) for v in lengths_m]))
+        with self._cond:
+            # Under the lock: cancel() then the shutdown cannot come in between the check and
+            # the publish (a publish on a destroyed node fails).
+            if self._cancelled:
+                raise TableCancelled('stopped before a cable set was commanded')
+            self._pub.publish(Float64MultiArray(data=[float(v) for v in lengths_m]))
 
         def is_settled(msg: JointState) -> bool:
             pos, vel = np.array(msg.position), np.array(msg.velocity)

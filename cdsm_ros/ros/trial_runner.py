@@ -37,7 +37,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from cdsm_ros.ros.node_support import declare, STARTUP_ERRORS
+from cdsm_ros.ros.node_support import declare, init, shutdown, spin_until
+from cdsm_ros.ros.node_support import STARTUP_ERRORS, StopRequest
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, MOTOR_STATES
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
@@ -311,23 +312,34 @@ class TrialRunner(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Play ``trial_file`` and exit: 0 when played, 1 when refused or failed."""
-    rclpy.init(args=args)
+    """Play ``trial_file`` and exit: 0 when played or stopped, 1 when refused or failed.
+
+    Ctrl-C or SIGTERM stops the trial at once (the actuator holds the last setpoint) and
+    exits 0 after a clean shutdown.
+    """
     node = None
+    executor = None
     status = 1
-    try:
-        node = TrialRunner()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        status = 0 if node.wait(executor) else 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        status = 130
-    except STARTUP_ERRORS as exc:
-        # Bad parameters (ParameterException is no ValueError), a refused trial: one line.
-        logger = node.get_logger() if node is not None else rclpy.logging.get_logger('cdsm')
-        logger.fatal(f'{exc}')
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with StopRequest() as stop:
+        init(args)
+        try:
+            node = TrialRunner()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            spin_until(executor, lambda: node.done or stop.requested, 0.05)
+            status = 0 if node.ok or not node.done else 1
+            if not node.done:
+                where = f'at {node.last.progress()}' if node.last is not None else \
+                    'before the first setpoint'
+                node.get_logger().warning(f'stopped ({stop.reason}) {where}; the actuator '
+                                          'holds the last setpoint')
+        except (KeyboardInterrupt, ExternalShutdownException):
+            status = 0
+        except STARTUP_ERRORS as exc:
+            # Bad parameters (ParameterException is no ValueError), a refused trial: one line.
+            logger = node.get_logger() if node is not None else \
+                rclpy.logging.get_logger('trial_runner')
+            logger.fatal(f'{exc}')
+        finally:
+            shutdown([node] if node is not None else [], executor, name='trial_runner')
     return status
