@@ -8,31 +8,46 @@ really do) or from explicit cable length ranges (``cable_ranges``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Callable, Dict, Mapping, Optional, Tuple
 
 import numpy as np
 
 from cdsm_ros.actuation.spool import SpoolMapping
 from cdsm_ros.kinematics.model import RobotModel
-from cdsm_ros.kinematics.workspace import compute_workspace, WorkspaceResult
+from cdsm_ros.kinematics.workspace import check_boundary_grid, compute_workspace
+from cdsm_ros.kinematics.workspace import WorkspaceResult
+
+#: Most ``workspace.samples``. Measured on the project's machine (2 cores, 24 GB; other jobs
+#: running), default robot, one computation as the worker process runs it (one BLAS thread,
+#: nice 10; time of the computation, peak RSS of the process; the worker's start adds
+#: ~0.5 s): 200 k: 0.4 s, 0.12 GB; 1 M: 2.0 s, 0.22 GB; 2 M: 4.3 s, 0.35 GB; 5 M: 11.5 s,
+#: 0.71 GB; 10 M: 25.6 s, 1.34 GB (about 2.5 s and 0.13 GB per million samples). 5 M keeps
+#: a request under about 15 s and the worker under 1 GB, and more samples buy almost
+#: nothing: from 2 M to 5 M the hull volume grows by 0.04 % (5 M to 10 M: 0.02 %), the reach
+#: and the ellipsoid not at all (the boundary grid holds the extremes); only the voxel
+#: estimate keeps growing with the density (0.9 %, then 0.5 %).
+SAMPLES_MAX = 5_000_000
 
 #: Defaults of the ``workspace.*`` parameters, with descriptions (units) and ranges.
 WORKSPACE_SPEC: Dict[str, Tuple[Any, str, Optional[float], Optional[float]]] = {
-    'workspace.samples': (200_000, 'uniform random samples of the actuator box', 1, 50_000_000),
+    'workspace.samples': (200_000, 'uniform random samples of the actuator box, at most '
+                                   f'{SAMPLES_MAX} (5 M: about 13 s and 0.7 GB in the worker '
+                                   'process)', 1, SAMPLES_MAX),
     'workspace.seed': (0, 'seed of the sampling RNG (numpy PCG64)', 0, 2 ** 63 - 1),
     'workspace.voxel_size': (0.002, 'voxel edge of the occupancy volume estimate [m]',
                              1e-5, 1.0),
-    'workspace.boundary_grid': (9, 'grid points per edge on each face of the actuator box '
-                                   '(0: none)', 0, 64),
+    'workspace.boundary_grid': (9, 'grid points per edge on each face of the actuator box: '
+                                   '0 (none) or 2..64', 0, 64),
     'workspace.length_source': ('motor_limits', 'motor_limits: cable ranges from '
                                 'actuation.angle_min/max through the spool mapping; '
                                 'cable_ranges: workspace.cable_length_min/max', None, None),
     'workspace.cable_length_min': ([0.065, 0.065, 0.065],
-                                   'lower cable length per cable for cable_ranges [m]',
+                                   'lower cable length per cable for cable_ranges [m], > 0',
                                    None, None),
     'workspace.cable_length_max': ([0.105, 0.105, 0.105],
-                                   'upper cable length per cable for cable_ranges [m]',
-                                   None, None),
+                                   'upper cable length per cable for cable_ranges [m], '
+                                   '>= cable_length_min', None, None),
     'workspace.cloud_max_points': (50_000, 'most tip points published on workspace/points',
                                    1, 10_000_000),
     'workspace.compute_on_start': (True, 'compute once at start-up (and publish the cloud)',
@@ -44,6 +59,84 @@ SPOOL_PARAMS = ('spool_radius', 'winding_sign', 'rest_length', 'zero_angle', 'an
                 'angle_max')
 
 
+@dataclass(frozen=True)
+class WorkspaceSetup:
+    """Everything one workspace computation needs, checked (:func:`prepare`).
+
+    Attributes
+    ----------
+    model : RobotModel
+        The robot (``robot.*``).
+    lower, upper : numpy.ndarray, shape (n_cables,)
+        Cable length range of every cable [m], ``0 < lower <= upper``.
+    source : str
+        Where the ranges come from (reported in the statistics).
+    samples : int
+        Interior samples, ``1..SAMPLES_MAX``.
+    seed : int
+        RNG seed, >= 0.
+    voxel_size : float
+        Voxel edge [m], > 0.
+    boundary_grid : int
+        Boundary grid points per edge, 0 or >= 2.
+    """
+
+    model: RobotModel
+    lower: np.ndarray
+    upper: np.ndarray
+    source: str
+    samples: int
+    seed: int
+    voxel_size: float
+    boundary_grid: int
+
+
+def _integer(p: Mapping[str, Any], name: str, lo: int, hi: int, allowed: str) -> int:
+    value = p[name]
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not lo <= value <= hi:
+        raise ValueError(f'{name} = {value!r} is not allowed: {allowed}')
+    return int(value)
+
+
+def _spool(p: Mapping[str, Any]) -> SpoolMapping:
+    from cdsm_ros.actuation.errors import ConfigError
+    values = [p[f'actuation.{k}'] for k in SPOOL_PARAMS]
+    try:
+        return SpoolMapping(*values)
+    except ConfigError as exc:
+        # Its messages start with the name of the offending list (spool_radius: ...).
+        raise ValueError(f'actuation.{exc}') from None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'actuation.{"/".join(SPOOL_PARAMS)}: lists of numbers (one per '
+                         f'motor) are needed: {exc}') from None
+
+
+def _named_ranges(p: Mapping[str, Any], n_cables: int) -> Tuple[np.ndarray, np.ndarray]:
+    ends = []
+    for name in ('workspace.cable_length_min', 'workspace.cable_length_max'):
+        try:
+            arr = np.asarray(p[name], dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f'{name} = {p[name]!r} is not allowed: a list of lengths [m], one '
+                             'per cable') from None
+        if arr.size != n_cables:
+            raise ValueError(f'{name} has {arr.size} value(s) {arr.tolist()}; the robot has '
+                             f'{n_cables} cable(s): one length [m] per cable is needed')
+        for i, v in enumerate(arr):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f'{name}[{i}] = {float(v)!r} m is not allowed: a cable length '
+                                 'must be finite and > 0')
+        ends.append(arr)
+    lo, hi = ends
+    for i, (a, b) in enumerate(zip(lo, hi)):
+        if a > b:
+            raise ValueError(f'workspace.cable_length_min[{i}] = {float(a)!r} m is more than '
+                             f'workspace.cable_length_max[{i}] = {float(b)!r} m: each minimum '
+                             'must be <= its maximum')
+    return lo, hi
+
+
 def cable_length_box(params: Mapping[str, Any], n_cables: int
                      ) -> Tuple[np.ndarray, np.ndarray, str]:
     """Return ``(lower, upper, source)``: the cable length range of every cable [m].
@@ -51,32 +144,96 @@ def cable_length_box(params: Mapping[str, Any], n_cables: int
     Parameters
     ----------
     params : mapping
-        Flat parameters (``workspace.*`` and, for motor limits, ``actuation.*``); missing
-        names take their defaults.
+        Flat parameters (``workspace.*`` and ``actuation.*`` spool lists); missing names
+        take their defaults.
     n_cables : int
         Cables of the robot (one motor per cable, same order).
+
+    Returns
+    -------
+    lower, upper : numpy.ndarray, shape (n_cables,)
+        Shortest and longest length of each cable [m], ``0 < lower <= upper``.
+    source : str
+        Where they come from.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and what is allowed. The spool mapping is checked
+        whatever the source (it is the robot's), its motor count only for ``motor_limits``.
     """
     from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
-    source = params.get('workspace.length_source',
-                        WORKSPACE_DEFAULTS['workspace.length_source'])
-    if source == 'cable_ranges':
-        lo = np.asarray(params.get('workspace.cable_length_min',
-                                   WORKSPACE_DEFAULTS['workspace.cable_length_min']), float)
-        hi = np.asarray(params.get('workspace.cable_length_max',
-                                   WORKSPACE_DEFAULTS['workspace.cable_length_max']), float)
-        return lo, hi, 'workspace.cable_length_min/max'
-    if source != 'motor_limits':
+    p = dict(WORKSPACE_DEFAULTS)
+    p.update({f'actuation.{k}': ACTUATION_DEFAULTS[k] for k in SPOOL_PARAMS})
+    p.update(params)
+    source = p['workspace.length_source']
+    if source not in ('motor_limits', 'cable_ranges'):
         raise ValueError(f'workspace.length_source = {source!r} is not allowed: use '
                          "'motor_limits' or 'cable_ranges'")
-    spool_values = {k: params.get(f'actuation.{k}', ACTUATION_DEFAULTS[k])
-                    for k in SPOOL_PARAMS}
-    spool = SpoolMapping(spool_values['spool_radius'], spool_values['winding_sign'],
-                         spool_values['rest_length'], spool_values['zero_angle'],
-                         spool_values['angle_min'], spool_values['angle_max'])
+    spool = _spool(p)
+    if source == 'cable_ranges':
+        return (*_named_ranges(p, n_cables), 'workspace.cable_length_min/max')
     if spool.n_motors != n_cables:
-        raise ValueError(f'the spool mapping has {spool.n_motors} motor(s) but the robot has '
-                         f'{n_cables} cable(s): one motor per cable is needed')
-    return (*spool.length_range(), 'actuation.angle_min/max through the spool mapping')
+        raise ValueError(f'actuation.spool_radius (and the other actuation.* spool lists) '
+                         f'describe {spool.n_motors} motor(s) but the robot has {n_cables} '
+                         'cable(s): one motor per cable is needed (or use '
+                         'workspace.length_source: cable_ranges)')
+    lo, hi = spool.length_range()
+    for i, (a, b) in enumerate(zip(lo, hi)):
+        if not a > 0:
+            raise ValueError(f'actuation.angle_min/max through the spool mapping give cable '
+                             f'{i + 1} lengths [{float(a):.6g}, {float(b):.6g}] m: a cable '
+                             'length must be > 0 (narrow the angle range or change '
+                             'actuation.rest_length)')
+    return lo, hi, 'actuation.angle_min/max through the spool mapping'
+
+
+def prepare(params: Mapping[str, Any]) -> WorkspaceSetup:
+    """Check flat ``params`` and build what a computation needs, without sampling anything.
+
+    Builds the same objects :func:`compute_from_params` uses (the model, the spool mapping,
+    the cable length box) and checks every ``workspace.*`` value, so a parameter set that
+    passes here computes (barring memory); the nodes call it when parameters are set.
+
+    Parameters
+    ----------
+    params : mapping
+        Flat parameters (``robot.*``, ``workspace.*``, ``actuation.*``); missing names take
+        their defaults.
+
+    Returns
+    -------
+    WorkspaceSetup
+
+    Raises
+    ------
+    ValueError
+        For the first value refused, naming the parameter, its value and what is allowed.
+    """
+    p = dict(WORKSPACE_DEFAULTS)
+    p.update(params)
+    model = RobotModel.from_params(p)
+    n = model.geometry.n_cables
+    lo, hi, source = cable_length_box(p, n)
+    samples = _integer(p, 'workspace.samples', 1, SAMPLES_MAX,
+                       f'an integer in 1..{SAMPLES_MAX} (see SAMPLES_MAX: time and memory)')
+    seed = _integer(p, 'workspace.seed', 0, 2 ** 63 - 1, 'an integer >= 0')
+    try:
+        voxel = float(p['workspace.voxel_size'])
+    except (TypeError, ValueError):
+        voxel = float('nan')
+    if not (np.isfinite(voxel) and voxel > 0):
+        raise ValueError(f"workspace.voxel_size = {p['workspace.voxel_size']!r} m is not "
+                         'allowed: it must be finite and > 0')
+    grid = p['workspace.boundary_grid']
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)):
+        raise ValueError(f'workspace.boundary_grid = {grid!r} is not allowed: 0 (no boundary '
+                         'grid) or an integer >= 2')
+    try:
+        check_boundary_grid(grid, n, limit=SAMPLES_MAX)
+    except ValueError as exc:
+        raise ValueError(f'workspace.{exc}') from None
+    return WorkspaceSetup(model, lo, hi, source, samples, seed, voxel, int(grid))
 
 
 def compute_from_params(params: Mapping[str, Any],
@@ -84,16 +241,24 @@ def compute_from_params(params: Mapping[str, Any],
                         ) -> WorkspaceResult:
     """Compute the workspace of the robot described by flat ``params``.
 
+    Parameters
+    ----------
+    params : mapping
+        Flat parameters, as for :func:`prepare`.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each chunk of samples.
+
+    Returns
+    -------
+    WorkspaceResult
+        See :func:`cdsm_ros.kinematics.workspace.compute_workspace`.
+
     Raises
     ------
     ValueError
-        For any parameter the model, the spool mapping or the sampler refuses.
+        For any parameter :func:`prepare` refuses, or when no sample is possible.
     """
-    p = dict(WORKSPACE_DEFAULTS)
-    p.update(params)
-    model = RobotModel.from_params(p)
-    lo, hi, source = cable_length_box(p, model.geometry.n_cables)
+    s = prepare(params)
     return compute_workspace(
-        model, lo, hi, samples=int(p['workspace.samples']), seed=int(p['workspace.seed']),
-        voxel_size=float(p['workspace.voxel_size']),
-        boundary_grid=int(p['workspace.boundary_grid']), progress=progress, source=source)
+        s.model, s.lower, s.upper, samples=s.samples, seed=s.seed, voxel_size=s.voxel_size,
+        boundary_grid=s.boundary_grid, progress=progress, source=s.source)

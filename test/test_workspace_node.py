@@ -1,21 +1,29 @@
-"""workspace_node in-process: complete JSON, reach = library, latched outputs, not blocking."""
+"""workspace_node in-process: JSON = library, worker process, stock executors, refusals."""
 
 import json
+import math
+import os
+import threading
 
 import numpy as np
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from ros_harness import overrides
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
+from test_workspace_worker import pid_exists
 from visualization_msgs.msg import MarkerArray
+import workspace_faults
 
 from cdsm_ros.kinematics.model import RobotModel
-from cdsm_ros.kinematics.workspace import compute_workspace
+from cdsm_ros.kinematics.workspace import compute_workspace, even_subset
 from cdsm_ros.ros.conversions import cloud_points
-from cdsm_ros.ros.workspace_node import WorkspaceNode
+from cdsm_ros.ros.workspace_node import workspace_markers, WorkspaceNode
+from cdsm_ros.workspace_setup import compute_from_params, SAMPLES_MAX
+from cdsm_ros.workspace_worker import WorkspaceWorker
 
 SMALL = {'workspace.samples': 20000, 'workspace.compute_on_start': False}
 
@@ -52,6 +60,34 @@ def test_compute_json_complete_and_reach_agrees(ros):
     assert 0 < stats['convex_hull']['volume'] <= stats['ellipsoid']['volume'] * 1.5
 
 
+def test_answer_is_exactly_the_in_process_library_call(ros):
+    params = {'workspace.samples': 30000, 'workspace.seed': 11,
+              'workspace.cloud_max_points': 7000}
+    node, probe, client = make(ros, **params)
+    response = ros.call(client, Trigger.Request(), timeout=60)
+    direct = compute_from_params(params)
+    got, want = json.loads(response.message), json.loads(json.dumps(direct.stats))
+    got.pop('elapsed_s'), want.pop('elapsed_s')
+    assert got == want
+    assert_array_equal(node.last_result.hull_triangles, direct.hull_triangles)
+    assert_array_equal(node.last_result.points, even_subset(direct.points, 7000))
+
+
+def test_the_computation_runs_in_another_process(ros, monkeypatch):
+    # Broken in this process only: the node must not compute here.
+    def broken(*args, **kwargs):
+        raise AssertionError('computed in the node process')
+    monkeypatch.setattr('cdsm_ros.workspace_setup.compute_workspace', broken)
+    monkeypatch.setattr('cdsm_ros.kinematics.workspace.solve_lengths', broken)
+    node, probe, client = make(ros, **{'workspace.samples': 1_500_000})
+    ros.spin_until(client.service_is_ready, 10)
+    future = client.call_async(Trigger.Request())
+    ros.spin_until(lambda: node.worker.pid, 30, 'the worker process')
+    assert node.worker.pid != os.getpid()
+    ros.spin_until(future.done, 120, 'the answer')
+    assert future.result().success, future.result().message
+
+
 def test_outputs_are_latched_for_late_subscribers(ros):
     node, probe, client = make(ros)
     assert ros.call(client, Trigger.Request(), timeout=60).success
@@ -68,13 +104,19 @@ def test_outputs_are_latched_for_late_subscribers(ros):
     kinds = {m.ns: m for m in markers[0].markers}
     assert set(kinds) == {'workspace/ellipsoid', 'workspace/hull'}
     assert len(kinds['workspace/hull'].points) % 3 == 0 and kinds['workspace/hull'].points
+    # The worker's serialized markers are the message workspace_markers builds, same stamp.
+    assert markers[0].markers[0].header.stamp == clouds[0].header.stamp
+    expected = workspace_markers(node.last_result, clouds[0].header)
+    for got, want in zip(markers[0].markers, expected.markers):
+        assert got.ns == want.ns and got.header == want.header and got.points == want.points
+        assert got.scale == want.scale and got.pose == want.pose
 
 
 def test_second_request_while_busy_is_answered_at_once(ros):
     node, probe, client = make(ros, **{'workspace.samples': 1_500_000})
     ros.spin_until(client.service_is_ready, 10)
     first = client.call_async(Trigger.Request())
-    ros.spin_until(lambda: node._busy.locked(), 10, 'the first computation to start')
+    ros.spin_until(lambda: node.busy, 10, 'the first computation to start')
     second = client.call_async(Trigger.Request())
     ros.spin_until(second.done, 30, 'the answer to the second request')
     assert not first.done()        # the long computation is still running ...
@@ -84,22 +126,123 @@ def test_second_request_while_busy_is_answered_at_once(ros):
     assert first.result().success
 
 
-def test_bad_parameters_answer_with_the_reason(ros):
+@pytest.mark.parametrize('executor_class', [SingleThreadedExecutor, MultiThreadedExecutor])
+def test_answered_when_alone_under_a_stock_executor(ros, executor_class):
+    # As `ros2 run cdsm_ros workspace_node` runs it: its own executor, blocking in spin()
+    # (the harness's spin_once timeouts would wake it and hide a missing wake-up).
+    node = WorkspaceNode(context=ros.context, parameter_overrides=overrides(SMALL))
+    executor = executor_class(context=ros.context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        client = ros.node('ws_client').create_client(Trigger, '/workspace_node/compute')
+        response = ros.call(client, Trigger.Request(), timeout=60)
+        assert response.success, response.message
+        assert json.loads(response.message)['reach'] == pytest.approx(0.105, rel=1e-12)
+        # And again (the guard condition is re-armed).
+        assert ros.call(client, Trigger.Request(), timeout=60).success
+    finally:
+        executor.shutdown()
+        spinner.join(10)
+        node.destroy_node()
+    assert not spinner.is_alive()
+
+
+BAD = [
+    ([('actuation.spool_radius', [-0.01, 0.01, 0.01])],
+     'actuation.spool_radius must be > 0 m, got [-0.01, 0.01, 0.01]'),
+    ([('actuation.spool_radius', [math.nan, 0.01, 0.01])],
+     'actuation.spool_radius: values must be finite, got [nan, 0.01, 0.01]'),
+    ([('actuation.rest_length', [0.085, 0.085])],
+     'actuation.rest_length: expected 3 values (one per motor), got 2'),
+    ([('actuation.angle_min', [-2.0, 3.0, -2.0])], 'actuation.angle_min must be < angle_max'),
+    ([('workspace.boundary_grid', 1)],
+     'workspace.boundary_grid = 1 is not allowed: 0 (no boundary grid) or an integer >= 2'),
+    ([('workspace.length_source', 'foo')],
+     "workspace.length_source = 'foo' is not allowed: use 'motor_limits' or 'cable_ranges'"),
+    ([('workspace.length_source', 'cable_ranges'),
+      ('workspace.cable_length_min', [0.08, 0.08, 0.09]),
+      ('workspace.cable_length_max', [0.09, 0.09, 0.08])],
+     'workspace.cable_length_min[2] = 0.09 m is more than workspace.cable_length_max[2] = '
+     '0.08 m'),
+    ([('workspace.length_source', 'cable_ranges'),
+      ('workspace.cable_length_min', [0.08, 0.08])],
+     'workspace.cable_length_min has 2 value(s) [0.08, 0.08]; the robot has 3 cable(s)'),
+    ([('workspace.voxel_size', math.nan)], 'workspace.voxel_size'),     # refused by rcl
+    ([('robot.cable_offset', [0.02, 0.02])], 'robot.cable_offset has 2 value(s)'),
+    ([('base_frame', '')], "base_frame = '' is not allowed"),
+]
+
+
+@pytest.mark.parametrize('changes, reason', BAD, ids=[c[0][0] for c, _ in BAD])
+def test_bad_parameters_are_refused_when_set(ros, changes, reason):
     node, probe, client = make(ros)
-    node.set_parameters([Parameter('workspace.length_source', value='everywhere')])
+    before = {name: node.get_parameter(name).value for name, _ in changes}
+    result = node.set_parameters_atomically([Parameter(n, value=v) for n, v in changes])
+    assert not result.successful
+    assert reason in result.reason, result.reason
+    after = {name: node.get_parameter(name).value for name, _ in changes}
+    assert after == before                      # nothing was applied
+    assert ros.call(client, Trigger.Request(), timeout=60).success     # still computes
+
+
+def test_good_parameters_apply_together_and_compute(ros):
+    node, probe, client = make(ros)
+    result = node.set_parameters_atomically([
+        Parameter('workspace.length_source', value='cable_ranges'),
+        Parameter('workspace.cable_length_min', value=[0.08, 0.08, 0.09]),
+        Parameter('workspace.cable_length_max', value=[0.09, 0.09, 0.095])])
+    assert result.successful, result.reason
+    # One at a time the same values would pass too: each would-be set is whole.
+    assert node.set_parameters([Parameter('workspace.seed', value=5)])[0].successful
     response = ros.call(client, Trigger.Request(), timeout=60)
-    assert not response.success
-    assert "workspace.length_source = 'everywhere' is not allowed" in response.message
-    node.set_parameters([Parameter('workspace.length_source', value='cable_ranges'),
-                         Parameter('workspace.cable_length_min', value=[0.08, 0.08, 0.09]),
-                         Parameter('workspace.cable_length_max', value=[0.09, 0.09, 0.08])])
-    response = ros.call(client, Trigger.Request(), timeout=60)
-    assert not response.success and 'cable 3 length range [0.09, 0.08] m' in response.message
-    result = node.set_parameters([Parameter('workspace.samples', value=0)])[0]
-    assert not result.successful            # the descriptor's range
-    node.set_parameters([Parameter('workspace.cable_length_max', value=[0.09, 0.09, 0.095])])
-    response = ros.call(client, Trigger.Request(), timeout=60)
-    assert response.success
+    assert response.success, response.message
     # |tip| <= l = mean of the cables <= (0.09 + 0.09 + 0.095) / 3, almost straight there.
     reach = json.loads(response.message)['reach']
     assert 0.0915 < reach <= (0.09 + 0.09 + 0.095) / 3
+    assert not node.set_parameters([Parameter('workspace.samples', value=SAMPLES_MAX + 1)]
+                                   )[0].successful           # the descriptor's range
+    assert node.set_parameters([Parameter('workspace.samples', value=SAMPLES_MAX)]
+                               )[0].successful
+
+
+@pytest.mark.parametrize('params, reason', [
+    ({'workspace.boundary_grid': 1}, 'workspace_node: workspace.boundary_grid = 1 is not '
+                                     'allowed'),
+    ({'actuation.spool_radius': [0.01, -0.01, 0.01]}, 'workspace_node: actuation.spool_radius '
+                                                      'must be > 0 m'),
+    ({'workspace.samples': SAMPLES_MAX + 1}, "parameter 'workspace.samples'"),
+])
+def test_bad_parameters_at_start_up_stop_the_node(ros, params, reason):
+    with pytest.raises(ValueError) as caught:
+        WorkspaceNode(context=ros.context, parameter_overrides=overrides({**SMALL, **params}))
+    assert reason in str(caught.value) and '\n' not in str(caught.value)
+
+
+@pytest.mark.parametrize('compute, text', [
+    (workspace_faults.raise_runtime_error, 'RuntimeError: boom in the worker'),
+    (workspace_faults.kill_itself, 'killed by SIGKILL'),
+])
+def test_every_failure_is_answered(ros, compute, text):
+    node, probe, client = make(ros)
+    node.worker = WorkspaceWorker(compute=compute)
+    response = ros.call(client, Trigger.Request(), timeout=60)
+    assert not response.success
+    assert text in json.loads(response.message)['error']
+    assert not node.busy
+    node.worker = WorkspaceWorker()                 # and the next request computes
+    assert ros.call(client, Trigger.Request(), timeout=60).success
+
+
+def test_destroying_the_node_stops_its_computation(ros):
+    node = WorkspaceNode(context=ros.context, parameter_overrides=overrides(SMALL))
+    ros.executor.add_node(node)
+    node.worker = WorkspaceWorker(compute=workspace_faults.block_forever)
+    client = ros.node('ws_client').create_client(Trigger, '/workspace_node/compute')
+    ros.spin_until(client.service_is_ready, 10)
+    client.call_async(Trigger.Request())
+    pid = ros.spin_until(lambda: node.worker.pid, 30, 'the worker process')
+    ros.executor.remove_node(node)
+    node.destroy_node()                             # returns: no hang
+    assert not pid_exists(pid)                      # and no orphan

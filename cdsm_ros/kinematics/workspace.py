@@ -75,6 +75,64 @@ def _check_ranges(lower, upper, n_cables: int):
     return lo, hi
 
 
+def boundary_point_count(n_cables: int, boundary_grid: int) -> int:
+    """Return the number of boundary grid points :func:`sample_actuator_box` adds.
+
+    Parameters
+    ----------
+    n_cables : int
+        Dimension of the actuator box (cables).
+    boundary_grid : int
+        Grid points per edge (0: none, else >= 2; see :func:`check_boundary_grid`).
+
+    Returns
+    -------
+    int
+        ``k^n - (k - 2)^n`` (the grid points on the surface of a ``k^n`` grid), 0 without
+        a grid or for more than 6 cables.
+    """
+    if boundary_grid == 0 or n_cables > 6:
+        return 0
+    k = int(boundary_grid)
+    return k ** n_cables - (k - 2) ** n_cables
+
+
+def check_boundary_grid(boundary_grid: int, n_cables: int, limit: Optional[int] = None) -> int:
+    """Check a boundary grid size and return its point count (before any sampling).
+
+    Parameters
+    ----------
+    boundary_grid : int
+        Grid points per edge on each face of the box: 0 disables the grid; otherwise >= 2,
+        since an edge with corners included has at least its two ends (1 would be a single
+        point per face, not a grid).
+    n_cables : int
+        Dimension of the box.
+    limit : int, optional
+        Most boundary points allowed (the count grows as ``2 n k^(n-1)``).
+
+    Returns
+    -------
+    int
+        The number of boundary points (:func:`boundary_point_count`).
+
+    Raises
+    ------
+    ValueError
+        Naming the value and what is allowed.
+    """
+    if isinstance(boundary_grid, bool) or int(boundary_grid) != boundary_grid \
+            or boundary_grid < 0 or boundary_grid == 1:
+        raise ValueError(f'boundary_grid = {boundary_grid!r} is not allowed: 0 (no boundary '
+                         'grid) or an integer >= 2 (grid points per edge, corners included)')
+    count = boundary_point_count(n_cables, int(boundary_grid))
+    if limit is not None and count > limit:
+        raise ValueError(f'boundary_grid = {boundary_grid!r} is not allowed for {n_cables} '
+                         f'cables: it gives {count} boundary points, more than {limit} (use a '
+                         'smaller grid, or 0)')
+    return count
+
+
 def sample_actuator_box(lower, upper, samples: int, seed: int,
                         boundary_grid: int = 9) -> np.ndarray:
     """Sample cable lengths: seeded uniform interior plus a grid on the box boundary.
@@ -99,13 +157,12 @@ def sample_actuator_box(lower, upper, samples: int, seed: int,
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     if int(samples) != samples or samples < 1:
         raise ValueError(f'samples = {samples!r} is not allowed: it must be an integer >= 1')
-    rng = np.random.default_rng(int(seed))
-    interior = lo + (hi - lo) * rng.random((int(samples), lo.size))
     n = lo.size
+    check_boundary_grid(boundary_grid, n)        # before drawing the interior samples
+    rng = np.random.default_rng(int(seed))
+    interior = lo + (hi - lo) * rng.random((int(samples), n))
     if boundary_grid == 0 or n > 6:
         return interior
-    if boundary_grid < 2:
-        raise ValueError(f'boundary_grid = {boundary_grid!r} is not allowed: 0 or >= 2')
     axes = np.linspace(0.0, 1.0, int(boundary_grid))
     grid = np.stack(np.meshgrid(*([axes] * (n - 1)), indexing='ij'), -1).reshape(-1, n - 1)
     faces = []
@@ -115,6 +172,27 @@ def sample_actuator_box(lower, upper, samples: int, seed: int,
             faces.append(face)
     boundary = np.unique(np.concatenate(faces), axis=0)
     return np.concatenate([interior, lo + (hi - lo) * boundary])
+
+
+def even_subset(points: np.ndarray, cap: int) -> np.ndarray:
+    """Return at most ``cap`` rows of ``points``, evenly spread and deterministic.
+
+    Parameters
+    ----------
+    points : numpy.ndarray, shape (n, ...)
+        Rows to choose from (e.g. tip points [m], shape (n, 3)).
+    cap : int
+        Most rows returned, >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (min(n, cap), ...)
+        ``points`` itself when ``n <= cap``, else the rows at ``linspace(0, n - 1, cap)``
+        (first and last included).
+    """
+    if points.shape[0] <= cap:
+        return points
+    return points[np.linspace(0, points.shape[0] - 1, int(cap)).astype(int)]
 
 
 def ellipsoid_of(points: np.ndarray) -> Dict[str, object]:

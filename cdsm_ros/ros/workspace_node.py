@@ -1,24 +1,40 @@
 """workspace_node: reach and volume statistics of the tip workspace, on request.
 
 ``~/compute`` (std_srvs/Trigger) samples the actuator space within the configured limits,
-runs the model, and answers with ``success`` and a JSON ``message`` (see
-:func:`cdsm_ros.kinematics.workspace.compute_workspace`; SI units). The computation runs on
-a worker thread and the service callback awaits it, so the node keeps serving its other
-callbacks (and a second request while one runs is answered at once with success false).
-The sampled tip points go out on ``workspace/points`` (PointCloud2) and the ellipsoid and
-hull on ``workspace/markers``, both transient-local so a late RViz still gets them.
+runs the model, and answers with ``success`` and a JSON ``message``: the statistics (see
+:func:`cdsm_ros.kinematics.workspace.compute_workspace`; SI units), or ``{"error": ...}``
+with ``success`` false for any failure. The computation runs in a worker process
+(:mod:`cdsm_ros.workspace_worker`), so in a one-process suite it cannot take the GIL from
+the other nodes (the actuator's control loop); this process only receives the statistics,
+the published points and the serialized markers. A guard condition, triggered when the
+worker reports, hands the result to the executor, which completes the request: that wakes
+any executor (a future completed from another thread alone does not wake a
+SingleThreadedExecutor). A second request while one runs is answered at once with success
+false; progress is logged at most once per quarter of the samples.
+
+Parameters are checked when set (``ros2 param set``, ``ros2 param load``) and at start-up,
+by building what ``~/compute`` builds (:func:`cdsm_ros.workspace_setup.prepare`): a bad value
+is refused with the parameter, the value and what is allowed, and a bad params file stops
+the node at start with one line.
+
+The sampled tip points go out on ``workspace/points`` (PointCloud2, at most
+``workspace.cloud_max_points``) and the ellipsoid and hull on ``workspace/markers``, both
+transient-local so a late RViz still gets them.
 """
 
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import dataclass
 import json
 import threading
-from typing import Dict, Optional
+from typing import Deque, Dict, List, Optional
 
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
-import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import PointCloud2
@@ -31,34 +47,54 @@ from cdsm_ros.kinematics.workspace import WorkspaceResult
 from cdsm_ros.ros.conversions import point_cloud
 from cdsm_ros.ros.node_support import declare, spin_node
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
-from cdsm_ros.workspace_setup import compute_from_params, SPOOL_PARAMS, WORKSPACE_SPEC
+from cdsm_ros.workspace_markers import marker_specs, stamp_marker_array
+from cdsm_ros.workspace_setup import prepare, SPOOL_PARAMS, WORKSPACE_SPEC
+from cdsm_ros.workspace_worker import Event, Outcome, Progress, WorkspaceWorker
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 
 
 def workspace_markers(result: WorkspaceResult, header: Header) -> MarkerArray:
-    """Ellipsoid (SPHERE) and convex hull (TRIANGLE_LIST) markers of a workspace result."""
-    e = result.stats['ellipsoid']
-    sphere = Marker(header=header, ns='workspace/ellipsoid', id=0, type=Marker.SPHERE,
-                    action=Marker.ADD,
-                    pose=Pose(position=Point(x=e['center'][0], y=e['center'][1],
-                                             z=e['center'][2]),
-                              orientation=Quaternion(w=1.0)),
-                    scale=Vector3(x=2 * e['semi_axes'][0], y=2 * e['semi_axes'][1],
-                                  z=2 * e['semi_axes'][2]),
-                    color=ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.15))
-    hull = Marker(header=header, ns='workspace/hull', id=1, type=Marker.TRIANGLE_LIST,
-                  action=Marker.ADD, pose=Pose(orientation=Quaternion(w=1.0)),
-                  scale=Vector3(x=1.0, y=1.0, z=1.0),
-                  color=ColorRGBA(r=1.0, g=0.6, b=0.1, a=0.3))
-    hull.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
-                   for p in result.hull_triangles.reshape(-1, 3)]
-    return MarkerArray(markers=[sphere, hull])
+    """Ellipsoid (SPHERE) and convex hull (TRIANGLE_LIST) markers of a workspace result.
+
+    The message the node publishes, built from rclpy objects (the node itself publishes the
+    same message serialized by its worker, :mod:`cdsm_ros.workspace_markers`).
+    """
+    markers = []
+    for spec in marker_specs(result.stats, result.hull_triangles):
+        x, y, z = spec.position
+        sx, sy, sz = spec.scale
+        r, g, b, a = spec.color
+        marker = Marker(header=header, ns=spec.ns, id=spec.marker_id, type=spec.marker_type,
+                        action=Marker.ADD,
+                        pose=Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(w=1.0)),
+                        scale=Vector3(x=sx, y=sy, z=sz), color=ColorRGBA(r=r, g=g, b=b, a=a))
+        marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+                         for p in spec.points]
+        markers.append(marker)
+    return MarkerArray(markers=markers)
+
+
+@dataclass
+class _Job:
+    """A running computation: the future its requester awaits and its parameters."""
+
+    future: Future
+    params: Dict[str, object]
 
 
 class WorkspaceNode(Node):
-    """Serve ``~/compute`` and publish the latest workspace."""
+    """Serve ``~/compute`` and publish the latest workspace.
+
+    Attributes
+    ----------
+    worker : WorkspaceWorker
+        Runs the computations (stopped by :meth:`destroy_node`).
+    last_result : WorkspaceResult or None
+        The last published result (``points``: the published cloud, at most
+        ``workspace.cloud_max_points`` of the tip points).
+    """
 
     def __init__(self, **kwargs) -> None:
         super().__init__('workspace_node', **kwargs)
@@ -68,6 +104,11 @@ class WorkspaceNode(Node):
         self._params.update(declare_actuation_parameters(self, SPOOL_PARAMS, read_only=False))
         self._params['base_frame'] = declare(self, 'base_frame', 'cdsm_base',
                                              'frame id of the manipulator base')
+        try:
+            self._check(self._current_params())     # a bad params file: one line, no start
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'{self.get_name()}: {exc}') from None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub_points = self.create_publisher(PointCloud2, topics.WORKSPACE_POINTS, LATCHED)
         self._pub_markers = self.create_publisher(MarkerArray, topics.WORKSPACE_MARKERS,
                                                   LATCHED)
@@ -75,15 +116,50 @@ class WorkspaceNode(Node):
         # returns, which would queue a second request behind the running computation.
         self.create_service(Trigger, '~/compute', self._on_compute,
                             callback_group=ReentrantCallbackGroup())
-        self._busy = threading.Lock()
+        self.worker = WorkspaceWorker()
+        self._job_lock = threading.Lock()
+        self._job: Optional[_Job] = None
+        self._events: Deque[Event] = deque()
+        # Triggered by the worker's thread; its callback runs in the executor and completes
+        # the request's future there.
+        self._wake = self.create_guard_condition(self._on_worker_events)
         self.last_result: Optional[WorkspaceResult] = None
         self._start_timer = None
         if self._params['workspace.compute_on_start']:
             self._start_timer = self.create_timer(0.0, self._compute_on_start)
 
+    @property
+    def busy(self) -> bool:
+        """True from the start of a computation until its request is completed."""
+        return self._job is not None
+
     def _current_params(self) -> Dict[str, object]:
         # Parameters are re-read on every request: `ros2 param set` then `~/compute` works.
         return {name: self.get_parameter(name).value for name in self._params}
+
+    @staticmethod
+    def _check(params: Dict[str, object]) -> None:
+        """Raise ValueError (naming the parameter) unless ``~/compute`` can use ``params``."""
+        prepare(params)
+        if not isinstance(params['base_frame'], str) or not params['base_frame']:
+            raise ValueError(f"base_frame = {params['base_frame']!r} is not allowed: a "
+                             'non-empty frame id')
+
+    def _on_set_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
+        # The would-be parameter set: the current values with all the proposed changes, so
+        # that related values (cable_length_min and _max) can change together.
+        values = self._current_params()
+        for parameter in parameters:
+            if parameter.name in values:
+                values[parameter.name] = parameter.value
+        try:
+            self._check(values)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:    # noqa: B902 - refuse, never break the parameter service
+            return SetParametersResult(successful=False,
+                                       reason=f'{type(exc).__name__}: {exc}')
+        return SetParametersResult(successful=True)
 
     def _compute_on_start(self) -> None:
         self._start_timer.cancel()
@@ -91,43 +167,69 @@ class WorkspaceNode(Node):
         self._launch(Future())
 
     def _launch(self, future: Future) -> bool:
-        """Start a computation on a worker thread; False if one is already running."""
-        if not self._busy.acquire(blocking=False):
-            return False
-        params = self._current_params()
-
-        def work() -> None:
-            try:
-                result = compute_from_params(params, progress=self._progress)
-                self._publish(result, params)
-                future.set_result(result)
-            except ValueError as exc:
-                self.get_logger().error(f'workspace not computed: {exc}')
-                future.set_result(exc)
-            finally:
-                self._busy.release()
-
-        threading.Thread(target=work, name='workspace', daemon=True).start()
+        """Start a computation in the worker; False if one is already running."""
+        with self._job_lock:
+            if self._job is not None:
+                return False
+            params = self._current_params()
+            self._job = _Job(future, params)
+        started = self.worker.start(params, self._deliver,
+                                    cloud_max_points=int(params['workspace.cloud_max_points']),
+                                    frame_id=str(params['base_frame']))
+        if not started:
+            self._finish(Outcome(error='the workspace worker is closed (the node is shutting '
+                                       'down)'))
         return True
 
-    def _progress(self, done: int, total: int) -> None:
-        self.get_logger().info(f'workspace: {done}/{total} samples ({100 * done // total}%)')
+    def _deliver(self, event: Event) -> None:
+        """Take a worker event (on the worker's thread) and wake the executor."""
+        self._events.append(event)
+        try:
+            self._wake.trigger()
+        except Exception:       # noqa: B902 - the node is being destroyed: nobody waits
+            pass
 
-    def _publish(self, result: WorkspaceResult, params: Dict[str, object]) -> None:
+    def _on_worker_events(self) -> None:
+        while self._events:
+            event = self._events.popleft()
+            if isinstance(event, Progress):
+                self.get_logger().info(f'workspace: {event.done}/{event.total} samples '
+                                       f'({100 * event.done // event.total}%)')
+            else:
+                self._finish(event)
+
+    def _finish(self, outcome: Outcome) -> None:
+        """Publish a result (or log the error) and complete the waiting request."""
+        job = self._job
+        if outcome.ok:
+            try:
+                self._publish(outcome, job.params if job is not None else
+                              self._current_params())
+            except Exception as exc:   # noqa: B902 - the request must still be answered
+                outcome = Outcome(error=f'the workspace was computed but not published: '
+                                        f'{type(exc).__name__}: {exc}', pid=outcome.pid)
+        if not outcome.ok:
+            self.get_logger().error(f'workspace not computed: {outcome.error}')
+        with self._job_lock:
+            self._job = None
+        if job is not None and not job.future.done():
+            job.future.set_result(outcome)
+
+    def _publish(self, outcome: Outcome, params: Dict[str, object]) -> None:
+        result = outcome.result
         header = Header(stamp=self.get_clock().now().to_msg(),
                         frame_id=str(params['base_frame']))
-        points = result.points
-        cap = int(params['workspace.cloud_max_points'])
-        if points.shape[0] > cap:       # an even, deterministic subset for RViz
-            points = points[np.linspace(0, points.shape[0] - 1, cap).astype(int)]
-        self._pub_points.publish(point_cloud(points, header))
-        self._pub_markers.publish(workspace_markers(result, header))
+        self._pub_points.publish(point_cloud(result.points, header))
+        # Serialized by the worker: a big hull as Python messages costs ~90 ms of GIL here.
+        self._pub_markers.publish(stamp_marker_array(
+            outcome.markers, outcome.marker_stamps, header.stamp.sec, header.stamp.nanosec))
         self.last_result = result
         s = result.stats
+        rss = f', peak RSS {outcome.peak_rss / 1e6:.0f} MB' if outcome.peak_rss else ''
         self.get_logger().info(
             f"workspace: reach {s['reach']:.5f} m, hull {s['convex_hull']['volume']:.4g} m^3, "
             f"ellipsoid {s['ellipsoid']['volume']:.4g} m^3 from {s['samples']['valid']} "
-            f"samples in {s['elapsed_s']:.2f} s")
+            f"samples in {s['elapsed_s']:.2f} s (worker process {outcome.pid}{rss})")
 
     async def _on_compute(self, request: Trigger.Request,
                           response: Trigger.Response) -> Trigger.Response:
@@ -138,13 +240,15 @@ class WorkspaceNode(Node):
                                                     'running; try again when it ends'})
             return response
         outcome = await future      # the executor serves other callbacks meanwhile
-        if isinstance(outcome, ValueError):
-            response.success = False
-            response.message = json.dumps({'error': str(outcome)})
-        else:
-            response.success = True
-            response.message = json.dumps(outcome.stats)
+        response.success = outcome.ok
+        response.message = json.dumps(outcome.result.stats if outcome.ok
+                                      else {'error': outcome.error})
         return response
+
+    def destroy_node(self):
+        """Stop a running computation (its worker process) and destroy the node."""
+        self.worker.close()
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -1,0 +1,183 @@
+"""Benchmark the actuator's control loop while the workspace node computes, suite in one process.
+
+The suite runs as ``bringup`` and ``cdsm run`` run it: the nodes of
+:func:`cdsm_ros.ros.bringup.create_nodes` in one process, each on its own executor thread
+(:class:`cdsm_ros.ros.node_support.NodeThreadsExecutor`). A probe node (its own executor,
+the main thread) records the ``header.stamp`` of every ``motor_states`` message: the stamp
+is taken in the actuator's control timer callback, so its differences are the periods of
+the control loop itself, whatever the delivery delay to the probe.
+
+Windows of the same run: a short baseline (no computation, ``--baseline-seconds``); from a
+``~/compute`` request with ``workspace.samples`` at its largest allowed value
+(:data:`cdsm_ros.workspace_setup.SAMPLES_MAX`) until its answer; then a second baseline as
+long as the computation took (same number of periods, so its p99 and longest period compare
+fairly: on a shared machine the load of other jobs moves both). Reported for each: p50 and
+p99 of the period and the longest period, over the nominal ``1 / actuation.control_rate``,
+and the periods above two nominal ones, and the load average around the run; goal: p99 <=
+1.5 nominal and no period above 2 nominal while computing. ``--thread`` adds a last window,
+the computation run as it was before the worker process (a thread of this process).
+
+Run: ``.venv/bin/python bench/bench_control_loop.py [--baseline-seconds S] [--samples N]
+[--thread]``. Prints one JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import threading
+import time
+from typing import Callable, Dict, List
+import uuid
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from cdsm_ros.actuation.config import DEFAULTS
+from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
+from cdsm_ros.ros.node_support import NodeThreadsExecutor
+from cdsm_ros.workspace_setup import compute_from_params, SAMPLES_MAX
+
+GOAL_P99 = 1.5        # p99 of the period, in nominal periods
+GOAL_MAX = 2.0        # longest period, in nominal periods
+
+
+class Probe:
+    """Record the control callback's stamps of ``motor_states`` [s]."""
+
+    def __init__(self, context: Context) -> None:
+        self.node = Node('bench_control_loop_probe', context=context)
+        self.stamps: List[float] = []
+        self.node.create_subscription(JointState, 'motor_states', self._on_state, 1000)
+        self.client = self.node.create_client(Trigger, '/workspace_node/compute')
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+
+    def _on_state(self, msg: JointState) -> None:
+        self.stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+
+    def spin_until(self, done: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'{what}: not done in {timeout} s')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def window(self, run: Callable[[], None]) -> np.ndarray:
+        """Return the control periods [s] observed while ``run()`` runs."""
+        first = len(self.stamps)
+        run()
+        return np.diff(np.asarray(self.stamps[first:]))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def figures(periods: np.ndarray, nominal: float) -> Dict[str, object]:
+    """Return p50, p99 and max of ``periods`` over ``nominal``, and the gaps above 2."""
+    ratio = periods / nominal
+    return {
+        'periods': int(periods.size),
+        'p50_ms': round(1e3 * float(np.percentile(periods, 50)), 3),
+        'p99_ms': round(1e3 * float(np.percentile(periods, 99)), 3),
+        'max_ms': round(1e3 * float(periods.max()), 3),
+        'p50_over_nominal': round(float(np.percentile(ratio, 50)), 3),
+        'p99_over_nominal': round(float(np.percentile(ratio, 99)), 3),
+        'max_over_nominal': round(float(ratio.max()), 3),
+        'periods_above_2_nominal': int(np.count_nonzero(ratio > GOAL_MAX)),
+    }
+
+
+def meets_goal(window: Dict[str, object]) -> bool:
+    """Return True when a window's p99 and longest period are within the goal."""
+    return window['p99_over_nominal'] <= GOAL_P99 and window['max_over_nominal'] <= GOAL_MAX
+
+
+def main(argv=None) -> dict:
+    """Run the benchmark and print the JSON result."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--baseline-seconds', type=float, default=5.0)
+    parser.add_argument('--samples', type=int, default=SAMPLES_MAX,
+                        help=f'workspace.samples of the request (default {SAMPLES_MAX})')
+    parser.add_argument('--thread', action='store_true',
+                        help='also measure the computation on a thread of this process')
+    args = parser.parse_args(argv)
+    nominal = 1.0 / DEFAULTS['control_rate']
+    context = Context()
+    rclpy.init(context=context, domain_id=random.SystemRandom().randint(1, 101))
+    params = {'actuation.channel': f'bench_{uuid.uuid4().hex}',
+              'workspace.compute_on_start': False, 'workspace.samples': args.samples}
+    nodes = create_nodes(params, context=context)
+    executor = NodeThreadsExecutor(context)
+    for node in nodes:
+        executor.add_node(node)
+    probe = Probe(context)
+    spinning = threading.Thread(target=executor.spin, daemon=True)
+    spinning.start()
+    answer: Dict[str, object] = {}
+    try:
+        probe.spin_until(lambda: len(probe.stamps) > 100, 30, 'motor_states')   # warm-up
+        probe.spin_until(probe.client.service_is_ready, 30, '~/compute')
+
+        def baseline(seconds: float) -> Callable[[], None]:
+            def run() -> None:
+                end = time.monotonic() + seconds
+                probe.spin_until(lambda: time.monotonic() > end, seconds + 1, 'baseline')
+            return run
+
+        def worker() -> None:
+            future = probe.client.call_async(Trigger.Request())
+            start = time.monotonic()
+            probe.spin_until(future.done, 300, 'the ~/compute answer')
+            answer.update(seconds=round(time.monotonic() - start, 2),
+                          success=future.result().success)
+
+        def in_thread() -> None:
+            job = threading.Thread(target=compute_from_params,
+                                   args=({'workspace.samples': args.samples},))
+            start = time.monotonic()
+            job.start()
+            probe.spin_until(lambda: not job.is_alive(), 300, 'the thread computation')
+            answer['thread_seconds'] = round(time.monotonic() - start, 2)
+
+        load_before = os.getloadavg()[0]
+        windows = {'baseline': probe.window(baseline(args.baseline_seconds)),
+                   'computing_in_worker_process': probe.window(worker)}
+        windows['baseline_as_long'] = probe.window(baseline(float(answer['seconds'])))
+        answer['load_average_1min'] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
+        if args.thread:
+            windows['computing_in_a_thread_before'] = probe.window(in_thread)
+    finally:
+        executor.shutdown()
+        probe.close()
+        destroy_nodes(nodes)
+        rclpy.try_shutdown(context=context)
+    result = {
+        'control_rate_hz': DEFAULTS['control_rate'], 'nominal_period_ms': 1e3 * nominal,
+        'workspace_samples': args.samples, 'compute': answer,
+        'windows': {name: figures(periods, nominal) for name, periods in windows.items()},
+        'goal': f'while computing: p99 <= {GOAL_P99} nominal, no period above {GOAL_MAX}',
+    }
+    during = result['windows']['computing_in_worker_process']
+    quiet = meets_goal(result['windows']['baseline_as_long'])
+    result['goal_met'] = bool(answer.get('success')) and meets_goal(during)
+    result['baseline_as_long_meets_goal'] = quiet
+    result['verdict'] = (
+        'goal met' if result['goal_met'] else
+        'goal not met' if quiet else
+        'goal not met, nor by the baseline of the same length without a computation: the '
+        'load of other jobs on this machine dominates (compare the two windows)')
+    print(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == '__main__':
+    main()
