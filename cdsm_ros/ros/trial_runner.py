@@ -3,15 +3,16 @@
 It waits (up to ``start_timeout``) until the actuator subscribes to the command topics the
 trial uses, then (up to ``state_timeout``) for the actuator's ``/diagnostics`` and recent
 ``motor_states``. It refuses to start when the actuator reports its drives disabled
-(``enabled: false`` in the ``'<actuator_name>: can bus'`` status: call ``~/enable``) or sends
-no diagnostics; it takes the measured motor angles (received within ``state_max_age``) as the
-start of the first ramp (the zero angles if none arrive; a NaN angle is refused), then
-publishes the schedule's setpoint on ``motor_commands`` / ``cable_length_commands`` at
-``publish_rate``. Every target was checked when the file was loaded (limits, spool range,
-model), so a bad trial never moves a motor. The trial fails when the actuator's
-``refused_commands`` count grows, or its drives are disabled (``~/stop``), while it plays;
-after the last setpoint it waits for one more diagnostics message to see the last commands
-accepted.
+(``enabled: false`` in the ``'/<namespace>/<actuator_name>: can bus'`` status: call
+``~/enable``) or sends no diagnostics; it takes the measured motor angles (received within
+``state_max_age``) as the start of the first ramp (the zero angles if none arrive; a NaN
+angle is refused), then publishes the schedule's setpoint on ``motor_commands`` /
+``cable_length_commands`` at ``publish_rate``. Every target was checked when the file was
+loaded (limits, spool range, model), so a bad trial never moves a motor. The trial fails
+when the actuator's ``refused_commands`` count grows, or its drives are disabled
+(``~/stop``, or the actuator's safe state after a drive fault: the error names its reason),
+while it plays; after the last setpoint it waits for one more diagnostics message to see the
+last commands accepted.
 
 When the trial has been played (or has failed), :attr:`TrialRunner.done` is true and
 :meth:`TrialRunner.wait` returns; ``main`` then shuts down. Nothing calls ``sys.exit`` in a
@@ -101,6 +102,11 @@ class TrialRunner(Node):
                                      "the actuator, whose '<name>: can bus' /diagnostics "
                                      'status says whether it accepts commands',
                                      read_only=True)
+        # The actuator's diagnostics carry its fully qualified name; a relative
+        # actuator_name is in this node's namespace, as a topic name would be.
+        ns = self.get_namespace().rstrip('/')
+        self._actuator_fqn = (self.actuator_name if self.actuator_name.startswith('/')
+                              else f'{ns}/{self.actuator_name}')
         self.min_subscribers = declare(self, 'min_subscribers', 1, 'subscribers each command '
                                        'topic needs before the trial starts', minimum=0,
                                        maximum=100)
@@ -126,6 +132,8 @@ class TrialRunner(Node):
         # The actuator's bus status: (enabled, refused_commands, receive time [s]).
         self._bus_status: Optional[Tuple[str, Optional[int], float]] = None
         self._other_actuators: List[str] = []
+        # The actuator's '<name>: safety' status (state, reason), latest first.
+        self._safety: Dict[str, str] = {}
         self._refused_at_start: Optional[int] = None
         self._done_at: Optional[float] = None
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, 10)
@@ -167,8 +175,12 @@ class TrialRunner(Node):
             self._measured[name] = (float(position), now)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        want = f'{self.actuator_name}: can bus'
+        want = f'{self._actuator_fqn}: can bus'
         for status in msg.status:
+            if status.name == f'{self._actuator_fqn}: safety':
+                # The actuator's safe state, with its reason (a drive fault, a silence).
+                self._safety = {kv.key: kv.value for kv in status.values}
+                continue
             if status.name != want:
                 if status.name.endswith(': can bus') and status.name not in \
                         self._other_actuators:
@@ -186,8 +198,10 @@ class TrialRunner(Node):
     def _check_playing(self) -> None:
         enabled, refused, received = self._bus_status
         if enabled == 'false':
+            why = (f'it went to its safe state: {self._safety.get("reason")}'
+                   if self._safety.get('state') == 'safe' else '~/stop or ~/enable false?')
             self._fail(f'the actuator {self.actuator_name!r} disabled its drives while the '
-                       f'trial played ({self._where()}; ~/stop?): the rest of the trial was '
+                       f'trial played ({self._where()}; {why}): the rest of the trial was '
                        'not played')
         elif refused is not None and self._refused_at_start is not None \
                 and refused > self._refused_at_start:
@@ -263,7 +277,7 @@ class TrialRunner(Node):
             if timed_out:
                 others = (f'; /diagnostics has {self._other_actuators} (set actuator_name)'
                           if self._other_actuators else '')
-                self._fail(f'no /diagnostics status {self.actuator_name + ": can bus"!r} from '
+                self._fail(f'no /diagnostics status {self._actuator_fqn + ": can bus"!r} from '
                            f'the actuator within state_timeout = {self.state_timeout:g} s (it '
                            'publishes one every actuation.diagnostics_period): cannot tell '
                            f'whether it accepts commands{others}')
