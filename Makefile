@@ -3,7 +3,8 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.cdsm-setup
 SETUP_INPUTS := requirements.txt setup.py setup.cfg package.xml tools/setup_venv.sh \
-	tools/install_ros_layout.py $(wildcard config/*.yaml config/*.dbc config/trials/*.yaml \
+	tools/install_ros_layout.py tools/build_tf2_msgs.sh $(wildcard tools/tf2_msgs/*.* \
+	tools/tf2_msgs/msg/*.msg) $(wildcard config/*.yaml config/*.dbc config/trials/*.yaml \
 	launch/*.py)
 # The venv holds the ROS 2 ament index (AMENT_PREFIX_PATH) and our executables.
 export AMENT_PREFIX_PATH := $(abspath $(VENV))

@@ -16,6 +16,8 @@
       backbone_samples: 20             # poses per section in the backbone path, >= 1
     base_frame: cdsm_base              # frame of the manipulator base (REP 103: z along the
     tip_frame: cdsm_tip                #   straight backbone), and of the tip
+    # frame_prefix: arm1/              # prefix of every frame id (arm1/cdsm_base); default ''
+    publish_tf: true                   # base -> section_<k> on /tf, section_N -> tip on /tf_static
     # --- actuation: motors on CAN, one motor per cable, same order as robot.cable_names ------
     actuation:
       interface: virtual               # python-can interface: virtual | socketcan | ...

@@ -122,10 +122,11 @@ def test_refused_input_publishes_nothing_and_node_lives(setup, positions, names,
 
 def test_geometry_change_validated_as_a_whole(setup):
     node, probe = setup
-    bad = node.set_parameters_atomically([Parameter('robot.section_count', value=2)])
+    bad = node.set_parameters_atomically([Parameter('robot.section_count', value=2),
+                                          Parameter('robot.cable_offset', value=[0.02, 0.015])])
     assert not bad.successful
-    assert 'robot.cable_offset has 1 value(s)' in bad.reason
-    assert node.get_parameter('robot.section_count').value == 1
+    assert 'refused as a whole' in bad.reason and 'robot.cable_angles has 3 value' in bad.reason
+    assert node.get_parameter('robot.section_count').value == 1 and not node.staged
     bad = node.set_parameters([Parameter('robot.cable_offset', value=[-0.01])])[0]
     assert not bad.successful and 'cable_offset[0] = -0.01 m' in bad.reason
     bad = node.set_parameters([Parameter('base_frame', value=' ')])[0]

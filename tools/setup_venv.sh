@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Create or refresh .venv: pinned ROS 2 Jazzy wheels and tools, the package (editable), and the
 # ROS layout under the venv prefix so `ros2 run cdsm_ros <exe>` and
-# get_package_share_directory('cdsm_ros') find it.
+# get_package_share_directory('cdsm_ros') find it; then tf2_msgs (tools/build_tf2_msgs.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=${VENV:-.venv}
@@ -21,4 +21,7 @@ echo "setup: installing pinned requirements (requirements.txt)"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
   --no-build-isolation -e .
 "$venv/bin/python" tools/install_ros_layout.py "$venv"
+# tf2_msgs (not on PyPI) from its interface definition with the rosidl wheels; skipped when
+# nothing changed.
+VENV="$venv" tools/build_tf2_msgs.sh
 echo "setup: ready ($("$venv/bin/python" --version), $venv)"

@@ -7,10 +7,11 @@ the order.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import List, Sequence
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Vector3
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform
+from geometry_msgs.msg import TransformStamped, Vector3
 from nav_msgs.msg import Path
 import numpy as np
 from sensor_msgs.msg import JointState, PointCloud2, PointField
@@ -36,6 +37,36 @@ def poses_from_transforms(transforms: np.ndarray) -> list:
 def pose_stamped(transform: np.ndarray, header: Header) -> PoseStamped:
     """Convert one transform of shape (4, 4) into a PoseStamped with ``header``."""
     return PoseStamped(header=header, pose=poses_from_transforms(transform[None])[0])
+
+
+def transforms_stamped(transforms: np.ndarray, header: Header, parents: Sequence[str],
+                       children: Sequence[str]) -> List[TransformStamped]:
+    """Convert transforms of shape (n, 4, 4) [m] into n TransformStamped (as TF carries them).
+
+    Parameters
+    ----------
+    transforms : numpy.ndarray, shape (n, 4, 4)
+        ``transforms[i]`` is the pose of frame ``children[i]`` in frame ``parents[i]``
+        (translation in metres).
+    header : std_msgs/Header
+        Its stamp goes on every transform (its frame_id is not used).
+    parents, children : sequence of str, length n
+        Frame ids: each transform's ``header.frame_id`` and ``child_frame_id``.
+    """
+    transforms = np.asarray(transforms, float).reshape(-1, 4, 4)
+    if not len(parents) == len(children) == transforms.shape[0]:
+        raise ValueError(f'{transforms.shape[0]} transform(s) but {len(parents)} parent(s) '
+                         f'and {len(children)} child frame(s)')
+    quats = matrix_to_quaternion(transforms[:, :3, :3])
+    out = []
+    for t, q, parent, child in zip(transforms, quats, parents, children):
+        out.append(TransformStamped(
+            header=Header(stamp=header.stamp, frame_id=parent), child_frame_id=child,
+            transform=Transform(
+                translation=Vector3(x=float(t[0, 3]), y=float(t[1, 3]), z=float(t[2, 3])),
+                rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                    w=float(q[3])))))
+    return out
 
 
 def path_msg(transforms: np.ndarray, header: Header) -> Path:

@@ -1,17 +1,29 @@
-"""kinematics_node: cable lengths -> PCC tip pose, backbone, configuration and markers.
+"""kinematics_node: cable lengths -> PCC tip pose, backbone, configuration, markers and TF.
 
 Subscribes ``cable_lengths`` (sensor_msgs/JointState, metres, named by ``robot.cable_names``)
 and publishes, stamped with the stamp of the input (the node clock's time when the input
 carries none): ``tip_pose`` (PoseStamped), ``backbone`` (Path), ``configuration``
 (JointState with ``section_<k>/<field>`` entries) and ``markers`` (MarkerArray), all in
-``base_frame``. Input the model refuses publishes nothing and logs a throttled warning.
-The ``robot.*`` geometry and the frames can be changed at run time; a new set is validated
-as a whole and refused with the reason if the model would not accept it.
+``base_frame``; and, with ``publish_tf`` (the default) where tf2_msgs can be imported,
+``base_frame -> section_1 -> ... -> section_N`` on ``/tf`` with the same stamp and
+``section_N -> tip_frame`` (identity) on ``/tf_static`` (see :mod:`cdsm_ros.ros.tf`). Every
+frame id carries ``frame_prefix`` (``arm1/`` -> ``arm1/cdsm_base``). Input the model refuses
+publishes nothing and logs a throttled warning.
+
+Changing the geometry at run time (``robot.*``, ``base_frame``, ``tip_frame``,
+``frame_prefix``): a set of several parameters at once (SetParametersAtomically) is applied
+whole or refused whole. One parameter at a time, as ``ros2 param load`` and ``ros2 param
+set`` send them, is **staged**: accepted if its own value is valid (type, range, a length a
+consistent set can have), and applied together with the other staged values as soon as the
+staged set is consistent; until then the last consistent model keeps running and a warning
+says what is pending (:attr:`KinematicsNode.pending`), and every further change of these
+parameters joins the staged set. So a file that changes the section count loads in any
+order. A value invalid on its own is refused with the reason. ``publish_tf`` is not staged.
 """
 
 from __future__ import annotations
 
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
@@ -23,13 +35,20 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from cdsm_ros import topics
+from cdsm_ros.kinematics.cables import CABLES_PER_SECTION, PAPER_CABLE_ANGLES
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_msg
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
 from cdsm_ros.ros.node_support import declare, spin_node
 from cdsm_ros.ros.parameters import declare_robot_parameters
+from cdsm_ros.ros.tf import frame_problem, FrameNames, frames_problem, load_tf_message
+from cdsm_ros.ros.tf import NO_TF_HINT, section_tf, static_tf, TfBroadcaster
 
-WARN_PERIOD = 2.0   # s between repeated warnings about refused input
+WARN_PERIOD = 2.0       # s between repeated warnings about refused input
+PENDING_PERIOD = 10.0   # s between reminders that a staged parameter set is pending
+
+#: Parameters that make up the model and its frames: changed together (staged, see above).
+FRAME_PARAMETERS = ('base_frame', 'tip_frame', 'frame_prefix')
 
 
 class KinematicsNode(Node):
@@ -41,13 +60,33 @@ class KinematicsNode(Node):
         params['base_frame'] = declare(self, 'base_frame', 'cdsm_base',
                                        'frame id of the manipulator base (all outputs)')
         params['tip_frame'] = declare(self, 'tip_frame', 'cdsm_tip',
-                                      'frame id of the tip (label of the tip marker)')
-        self._params = params
+                                      'frame id of the tip (TF child of the last section)')
+        params['frame_prefix'] = declare(
+            self, 'frame_prefix', '',
+            'prefix of every frame id published (base_frame, tip_frame, section_<k>), '
+            "e.g. 'arm1/' for one of two arms; empty: none")
+        self._publish_tf = declare(
+            self, 'publish_tf', True,
+            'broadcast base_frame -> section_<k> on /tf (stamp of the input) and '
+            'section_N -> tip_frame on /tf_static (needs tf2_msgs)')
+        self._group = frozenset(params)          # the staged parameters (see the module doc)
+        self._params = params                    # the consistent set in use
+        self._staged: Dict[str, object] = {}     # accepted, waiting for a consistent set
+        self.pending = ''                        # why the staged set is not applied ('' none)
         self._model = RobotModel.from_params(params)      # bad start-up values raise here
+        problem = frames_problem(params, self._model.geometry.n_sections)
+        if problem:
+            raise ValueError(problem)
+        self._frames = FrameNames.from_params(params, self._model.geometry.n_sections)
         self._pub_tip = self.create_publisher(PoseStamped, topics.TIP_POSE, 10)
         self._pub_path = self.create_publisher(Path, topics.BACKBONE, 10)
         self._pub_config = self.create_publisher(JointState, topics.CONFIGURATION, 10)
         self._pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, 10)
+        self._tf_type = load_tf_message()
+        self._tf: Optional[TfBroadcaster] = None
+        if self._publish_tf and self._tf_type is None:
+            self.get_logger().warning(NO_TF_HINT)
+        self._update_tf()
         self.create_subscription(JointState, topics.CABLE_LENGTHS, self._on_lengths, 10)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -55,12 +94,30 @@ class KinematicsNode(Node):
         self.last_refusal = ''  # reason of the latest refusal
         self.get_logger().info(
             f'{self._model.geometry.n_sections} section(s), cables {self._model.cable_names}, '
-            f'd = {self._model.geometry.cable_offset.tolist()} m')
+            f'd = {self._model.geometry.cable_offset.tolist()} m, frames {self._frames.base} '
+            f'-> {self._frames.tip}, TF {"on" if self._tf else "off"}')
 
     @property
     def model(self) -> RobotModel:
-        """The model in use."""
+        """The model in use (the last consistent parameter set)."""
         return self._model
+
+    @property
+    def frames(self) -> FrameNames:
+        """The frame ids in use, prefix included."""
+        return self._frames
+
+    @property
+    def tf_enabled(self) -> bool:
+        """True while TF is broadcast (``publish_tf`` and tf2_msgs importable)."""
+        return self._tf is not None
+
+    @property
+    def staged(self) -> Dict[str, object]:
+        """Parameter values accepted but not applied yet (empty when none is pending)."""
+        return dict(self._staged)
+
+    # --- outputs ------------------------------------------------------------------------------
 
     def _on_lengths(self, msg: JointState) -> None:
         try:
@@ -72,39 +129,139 @@ class KinematicsNode(Node):
             self.get_logger().warning(f'cable_lengths refused, nothing published: {exc}',
                                       throttle_duration_sec=WARN_PERIOD)
             return
+        if self.pending:
+            self.get_logger().warning(f'parameter change pending: {self.pending}',
+                                      throttle_duration_sec=PENDING_PERIOD)
         stamp = self.get_clock().now().to_msg() if stamp_is_zero(msg.header.stamp) \
             else msg.header.stamp
-        header = Header(stamp=stamp, frame_id=self._params['base_frame'])
+        header = Header(stamp=stamp, frame_id=self._frames.base)
         self._pub_tip.publish(pose_stamped(result.tip, header))
         self._pub_path.publish(path_msg(result.backbone, header))
         self._pub_config.publish(configuration_msg(result.config, header))
+        if self._tf is not None:
+            self._tf.send(section_tf(result.config, header, self._frames))
         if self._pub_markers.get_subscription_count() > 0:     # markers are the costly part
             g = self._model.geometry
             self._pub_markers.publish(robot_markers(
                 result.backbone, result.section_ends, g.cable_offset, g.cable_angles,
                 self._model.backbone_samples, header))
 
+    def _update_tf(self) -> None:
+        """Create or destroy the TF publishers as ``publish_tf`` says; send the static part."""
+        wanted = self._publish_tf and self._tf_type is not None
+        if wanted and self._tf is None:
+            self._tf = TfBroadcaster(self, self._tf_type)
+        elif not wanted and self._tf is not None:
+            self._tf.destroy()
+            self._tf = None
+        if self._tf is not None:
+            header = Header(stamp=self.get_clock().now().to_msg())
+            self._tf.send_static(static_tf(header, self._frames))
+
+    # --- parameters ---------------------------------------------------------------------------
+
     def _candidate(self, changes: List[Parameter]) -> Dict[str, object]:
+        """Return the group's values if ``changes`` were accepted: in use, staged, changes."""
         params = dict(self._params)
+        params.update(self._staged)
         params.update({p.name: p.value for p in changes})
         return params
 
-    def _validate(self, changes: List[Parameter]) -> SetParametersResult:
-        params = self._candidate(changes)
-        for frame in ('base_frame', 'tip_frame'):
-            if not isinstance(params[frame], str) or not params[frame].strip():
-                return SetParametersResult(successful=False,
-                                           reason=f'{frame} must be a non-empty string')
+    @staticmethod
+    def _inconsistency(params: Dict[str, object]) -> Optional[str]:
+        """Say why ``params`` (a whole group) is not a usable set; None if it is."""
         try:
-            RobotModel.from_params(params)
+            model = RobotModel.from_params(params)
         except (ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=f'refused as a whole: {exc}')
-        return SetParametersResult(successful=True)
+            return str(exc)
+        return frames_problem(params, model.geometry.n_sections)
+
+    def _own_problem(self, param: Parameter) -> Optional[str]:
+        """Say what is wrong with one parameter's value on its own; None if nothing.
+
+        The value is checked in the simplest set around it that could be consistent (the
+        section count its length implies, the paper's cables and 20 mm otherwise), so the
+        reason is about this value, never about the other parameters.
+        """
+        name, value = param.name, param.value
+        if name in FRAME_PARAMETERS:
+            return frame_problem(name, value)
+        sections = {
+            'robot.section_count': lambda v: v,
+            'robot.cable_offset': len,
+            'robot.cable_angles': lambda v: len(v) / CABLES_PER_SECTION,
+            'robot.cable_names': lambda v: len(v) / CABLES_PER_SECTION,
+        }
+        if name not in sections:                    # robot.backbone_samples
+            return self._inconsistency({**self._params, name: value})
+        try:
+            n = sections[name](value)
+        except TypeError:
+            return f'{name} = {value!r} has the wrong type'
+        if name == 'robot.section_count' and (n != int(n) or n < 1):
+            return f'{name} = {value!r} is not allowed: it must be an integer >= 1'
+        if n != int(n) or n < 1:
+            per = 'one' if name == 'robot.cable_offset' else str(CABLES_PER_SECTION)
+            return f'{name} has {len(value)} value(s); it needs {per} per section'
+        n = int(n)
+        around = {
+            'robot.section_count': n,
+            'robot.cable_offset': [0.02] * n,
+            'robot.cable_angles': [float(a) for a in PAPER_CABLE_ANGLES] * n,
+            'robot.cable_names': [f'cable_{i + 1}' for i in range(CABLES_PER_SECTION * n)],
+            'robot.backbone_samples': self._params['robot.backbone_samples'],
+        }
+        around[name] = value
+        try:
+            RobotModel.from_params(around)
+        except (ValueError, TypeError) as exc:
+            return str(exc)
+        return None
+
+    def _validate(self, changes: List[Parameter]) -> SetParametersResult:
+        group = [p for p in changes if p.name in self._group]
+        if not group:
+            return SetParametersResult(successful=True)
+        problem = self._inconsistency(self._candidate(group))
+        if problem is None:
+            return SetParametersResult(successful=True)
+        if len(group) > 1:
+            return SetParametersResult(successful=False,
+                                       reason=f'refused as a whole: {problem}')
+        own = self._own_problem(group[0])
+        if own is not None:
+            return SetParametersResult(successful=False, reason=own)
+        return SetParametersResult(successful=True)      # staged by _apply
 
     def _apply(self, changes: List[Parameter]) -> None:
-        self._params = self._candidate(changes)
-        self._model = RobotModel.from_params(self._params)
-        self.get_logger().info(f'parameters changed: {[p.name for p in changes]}')
+        for p in changes:
+            if p.name == 'publish_tf':
+                self._publish_tf = bool(p.value)
+                if self._publish_tf and self._tf_type is None:
+                    self.get_logger().warning(NO_TF_HINT)
+                self._update_tf()
+        group = [p for p in changes if p.name in self._group]
+        if not group:
+            return
+        params = self._candidate(group)
+        problem = self._inconsistency(params)
+        if problem is not None:
+            self._staged.update({p.name: p.value for p in group})
+            self.pending = (f'staged {sorted(self._staged)}, not applied: {problem}; the '
+                            f'model in use is the last consistent one '
+                            f'({self._model.geometry.n_sections} section(s))')
+            self.get_logger().warning(
+                f'{", ".join(f"{p.name} = {p.value!r}" for p in group)} accepted; '
+                f'{self.pending}')
+            return
+        applied = sorted(set(self._staged) | {p.name for p in group})
+        self._params, self._staged, self.pending = params, {}, ''
+        self._model = RobotModel.from_params(params)
+        self._frames = FrameNames.from_params(params, self._model.geometry.n_sections)
+        self._update_tf()
+        self.get_logger().info(
+            f'parameters applied: {applied}; {self._model.geometry.n_sections} section(s), '
+            f'frames {self._frames.base} -> {self._frames.tip}')
 
 
 def main(args=None) -> int:
