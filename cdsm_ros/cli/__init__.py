@@ -14,10 +14,13 @@ import os
 import sys
 from typing import List, Optional
 
+from cdsm_ros.cli import actuator, move, status, watch
 from cdsm_ros.cli import fk, run, workspace
 from cdsm_ros.cli import record, report, shapes, trial
 
 SUBCOMMANDS = [fk, workspace, run, trial, record, report, shapes]
+# The verbs for a running suite (no ros2 needed); watch ends with status 0 on Ctrl-C.
+SUBCOMMANDS += [status, watch, move, actuator]
 
 
 class UsageError(ValueError):
