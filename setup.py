@@ -25,16 +25,17 @@ setup(
     description='ROS 2 node suite for cable-driven soft continuum manipulators.',
     license='Apache-2.0',
     python_requires='>=3.10',
+    # cdsm_ros.entry: each one catches Ctrl-C and SIGTERM before the heavy imports.
     entry_points={
         'console_scripts': [
-            'cdsm = cdsm_ros.cli:main',
-            'actuator_node = cdsm_ros.ros.actuator_node:main',
-            'motor_sim_node = cdsm_ros.ros.motor_sim_node:main',
-            'kinematics_node = cdsm_ros.ros.kinematics_node:main',
-            'workspace_node = cdsm_ros.ros.workspace_node:main',
-            'bringup = cdsm_ros.ros.bringup:main',
-            'trial_runner = cdsm_ros.ros.trial_runner:main',
-            'recorder = cdsm_ros.ros.recorder:main',
+            'cdsm = cdsm_ros.entry:cdsm',
+            'actuator_node = cdsm_ros.entry:actuator_node',
+            'motor_sim_node = cdsm_ros.entry:motor_sim_node',
+            'kinematics_node = cdsm_ros.entry:kinematics_node',
+            'workspace_node = cdsm_ros.entry:workspace_node',
+            'bringup = cdsm_ros.entry:bringup',
+            'trial_runner = cdsm_ros.entry:trial_runner',
+            'recorder = cdsm_ros.entry:recorder',
         ],
     },
 )

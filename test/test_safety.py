@@ -255,3 +255,21 @@ def test_the_trial_fails_when_a_drive_faults(ros):
     r.sim.raise_axis_error(1)
     ros.spin_until(lambda: runner.done, timeout=20.0, what='runner failed')
     assert not runner.ok and 'motor_1 (node 1): axis error DRV_FAULT' in runner.error
+
+
+def test_the_safe_state_is_logged_once_under_the_node_name(rig):
+    rig.sim.raise_axis_error(1)
+    rig.assert_safe('motor_1 (node 1): axis error DRV_FAULT')
+    rig.ros.spin_for(0.3)
+    lines = [m for m in rig.logs if 'robot made safe' in m.msg]
+    assert len(lines) == 1 and lines[0].name == 'actuator_node' and lines[0].level == Log.ERROR
+
+
+def test_drives_idle_tells_whether_close_reached_every_drive(ros):
+    ok = SafetyRig(ros)
+    ok.node.close()
+    assert ok.node.drives_idle and not any(ok.sim.motor(n).closed_loop for n in IDS)
+    dead = SafetyRig(ros)
+    dead.node.bus.bus.shutdown()          # IDLE cannot reach the drives any more
+    dead.node.close()
+    assert not dead.node.drives_idle

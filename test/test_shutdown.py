@@ -206,7 +206,11 @@ def assert_clean(cmd: Command, drives_line: Optional[str] = None,
     for bad in BAD_OUTPUT:
         assert bad not in out + err, f'{bad!r} in the output\n{what}'
     if drives_line is not None:
-        assert err.count(drives_line) == 1, f'want one {drives_line!r} on stderr\n{what}'
+        # A signal while the process still loads stops it before anything was opened
+        # (cdsm_ros.entry): then that is the one line instead.
+        lines = [drives_line, STARTING]
+        assert sum(err.count(line) for line in lines) == 1, \
+            f'want one of {lines!r} on stderr\n{what}'
         assert drives_line not in out, what
     return out, err
 
@@ -222,6 +226,8 @@ def assert_closed_bag(bag: Path, cmd: Command) -> dict:
 
 
 SIGINT, SIGTERM = signal.SIGINT, signal.SIGTERM
+#: What a command stopped while loading says (cdsm_ros.entry).
+STARTING = ': stopped while starting ('
 
 # --- cdsm run: start-up, the paper table, serving ---------------------------------------------
 
@@ -319,6 +325,9 @@ def test_trial_record_stops_cleanly(suite, tmp_path, moment, signals):
     with Command(argv, suite) as cmd:
         stop_at(cmd, moment, signals, timeout=30)
         _, err = assert_clean(cmd)
+    if STARTING in err:                 # stopped while loading: no bag was opened
+        assert not bag.exists() or (bag / 'metadata.yaml').exists(), cmd.describe()
+        return
     assert 'cdsm trial: stopped' in err, cmd.describe()
     info = assert_closed_bag(bag, cmd)
     if moment.startswith('step'):
@@ -339,7 +348,10 @@ def test_record_stops_cleanly(suite, tmp_path, moment, signals):
     bag = tmp_path / 'rec'
     with Command([BIN / 'cdsm', 'record', '-o', bag], suite) as cmd:
         stop_at(cmd, moment, signals, timeout=30)
-        out, _ = assert_clean(cmd)
+        out, err = assert_clean(cmd)
+    if STARTING in err:                 # stopped while loading: no bag was opened
+        assert not bag.exists() or (bag / 'metadata.yaml').exists(), cmd.describe()
+        return
     info = assert_closed_bag(bag, cmd)
     result = json.loads(out)
     assert sum(result['counts'].values()) == info['message_count']

@@ -63,7 +63,9 @@ def main(argv: list[str]) -> int:
         module, func = ep.value.split(':')
         wrapper.write_text(
             f'#!{prefix / "bin" / "python"}\n'
-            f'import sys\nfrom {module} import {func}\nsys.exit({func}())\n')
+            f'import sys\nfrom {module} import {func}\n\n'
+            # The guard: a multiprocessing child that re-imports this file must not run it.
+            f"if __name__ == '__main__':\n    sys.exit({func}())\n")
         wrapper.chmod(0o755)
     share = prefix / 'share' / PACKAGE
     _link(SOURCE / 'package.xml', share / 'package.xml')

@@ -220,6 +220,9 @@ class MotorBus:
         self._counts = dict.fromkeys(('rx_frames', 'tx_frames', 'send_failures',
                                       'unknown_frames', 'bad_frames', 'receive_errors'), 0)
         self._closed = False
+        #: True once :meth:`close` has sent IDLE to every motor (False: never, or a send
+        #: failed: the drives' state is unknown).
+        self.idle_on_close = False
         self._close_lock = threading.Lock()
         # Held across the closed check and the send, so that close() (which marks the bus
         # closed before sending IDLE) can never be overtaken by a late enable or setpoint.
@@ -497,6 +500,7 @@ class MotorBus:
                     self._closed = True       # first: no command can follow the IDLE frames
                     failures = sum(not self._send(m) for n in self._ids
                                    for m in self.protocol.disable(n))
+                self.idle_on_close = failures == 0
                 if failures:
                     _log.error('could not send IDLE to every motor on close (%d failures)',
                                failures)

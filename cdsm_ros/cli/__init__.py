@@ -17,6 +17,7 @@ from typing import List, Optional
 from cdsm_ros.cli import actuator, move, status, watch
 from cdsm_ros.cli import fk, run, workspace
 from cdsm_ros.cli import record, report, shapes, trial
+from cdsm_ros.entry import release
 
 SUBCOMMANDS = [fk, workspace, run, trial, record, report, shapes]
 # The verbs for a running suite (no ros2 needed); watch ends with status 0 on Ctrl-C.
@@ -45,6 +46,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if not getattr(args, 'orderly_stop', False):
+            # No StopRequest of its own: Ctrl-C is a KeyboardInterrupt again (exit 130).
+            release()
         return int(args.run(args) or 0)
     except ValueError as exc:          # includes UsageError and ParamsFileError
         print(f'cdsm {args.command}: error: {exc}', file=sys.stderr)

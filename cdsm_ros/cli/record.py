@@ -7,6 +7,7 @@ import sys
 import time
 
 from cdsm_ros.cli.common import finite_float, print_json
+from cdsm_ros.entry import release
 from cdsm_ros.recording.bag_writer import STORAGES
 from cdsm_ros.topics import SUITE_TOPICS
 
@@ -35,12 +36,13 @@ def add_parser(sub) -> None:
                         'a complete bag DIR_recovered (or --output) and print the message '
                         'counts; exits with status 1 when no message could be recovered (a '
                         'warning on stderr says so)')
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, orderly_stop=True)   # StopRequest: Ctrl-C stops it in order
 
 
 def run(args: argparse.Namespace) -> int:
     """Record until Ctrl-C / --duration; print the counts as JSON."""
     if args.recover:
+        release()                 # no ROS shutdown to run: Ctrl-C is KeyboardInterrupt
         from cdsm_ros.recording.recover import recover
         result = recover(args.recover, args.output)
         print_json({'recovered': str(result.path), 'messages': result.messages,

@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
     p.add_argument('--once', action='store_true', help='exit after the table')
     p.add_argument('--timeout', type=float, default=15.0, metavar='S',
                    help='seconds to wait for each cable set to settle (default 15)')
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, orderly_stop=True)   # StopRequest: Ctrl-C stops it in order
 
 
 def run(args: argparse.Namespace) -> int:

@@ -43,7 +43,7 @@ def add_parser(sub) -> None:
                         'commands (default: actuator_node)')
     p.add_argument('--check', action='store_true',
                    help='only validate the trial and print its steps; start nothing')
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, orderly_stop=True)   # StopRequest: Ctrl-C stops it in order
 
 
 def _progress(sp) -> None:

@@ -51,7 +51,7 @@ from cdsm_ros.actuation.config import ActuationConfig, SPEC as ACTUATION_SPEC
 from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.actuation.safety import DriveFault, FaultKind, judge
-from cdsm_ros.ros.node_support import declare, spin_node
+from cdsm_ros.ros.node_support import declare, forward_logging, spin_node
 from cdsm_ros.ros.parameters import declare_actuation_parameters
 
 DEFAULT_CABLE_NAMES = ['cable_1', 'cable_2', 'cable_3']
@@ -115,6 +115,10 @@ class ActuatorNode(Node):
         # Set by the control thread on a change of the robot state; the state timer (in the
         # executor) then publishes /diagnostics at once.
         self._state_changed = threading.Event()
+        # The library logs with `logging`: its lines (the safe state and its reason, send
+        # failures) go to this node's ROS logger, so /rosout and the console show them once,
+        # under this node's name.
+        self._log_bridge = forward_logging('cdsm_ros.actuation', self.get_logger())
         self._stack = self.config.build(on_change=self._on_robot_state)
         self.bus = self._stack.bus
         self.simulator = self._stack.simulator
@@ -175,10 +179,8 @@ class ActuatorNode(Node):
         return 'enabled' if status.enabled else 'disabled until ~/enable'
 
     def _on_robot_state(self, status: ControllerStatus) -> None:
-        # Runs in the control thread or a service callback: log, and wake the diagnostics.
-        if status.state is RobotState.SAFE:
-            self.get_logger().error(f'robot made safe ({self.config.on_fault}): '
-                                    f'{status.reason}')
+        # Runs in the control thread or a service callback (the controller logs the safe
+        # state itself): wake the diagnostics.
         self._state_changed.set()
 
     def _judge(self, states, now: float) -> List[DriveFault]:
@@ -389,6 +391,11 @@ class ActuatorNode(Node):
 
     # --- lifetime --------------------------------------------------------------------------
 
+    @property
+    def drives_idle(self) -> bool:
+        """True once :meth:`close` has sent IDLE to every drive."""
+        return self.bus.idle_on_close if self._stack is not None else False
+
     def close(self) -> None:
         """Stop the timers and the control loop, make the motors idle, stop the simulator.
 
@@ -399,6 +406,9 @@ class ActuatorNode(Node):
                 timer.cancel()
         if self._stack is not None:
             self._stack.close()
+        bridge = getattr(self, '_log_bridge', None)
+        if bridge is not None:
+            bridge.close()
 
     def destroy_node(self):
         """Motors idle through the driver, then the ROS node goes."""

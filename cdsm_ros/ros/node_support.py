@@ -13,6 +13,7 @@ shuts the context down; :func:`report_drives` prints the one line saying the dri
 
 from __future__ import annotations
 
+import logging
 import signal
 import sys
 import threading
@@ -30,6 +31,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+
+from cdsm_ros import entry
 
 _TYPES = {
     bool: ParameterType.PARAMETER_BOOL,
@@ -175,6 +178,11 @@ class StopRequest:
         if threading.current_thread() is threading.main_thread() and not self._previous:
             for signum in self._signals:
                 self._previous[signum] = signal.signal(signum, self._handle)
+            # A signal that arrived while the process was still loading (cdsm_ros.entry
+            # noted it) is this command's stop request.
+            early = entry.pending()
+            if early is not None:
+                self._handle(early, None)
         return self
 
     def restore(self) -> None:
@@ -340,6 +348,53 @@ def shutdown(nodes: Sequence[Node], executor=None, context: Optional[Context] = 
         except Exception as exc:  # noqa: B902 - the other nodes must still go
             logger.error(f'destroying a node failed: {exc!r}')
     rclpy.try_shutdown(context=context)
+
+
+class _RosLogHandler(logging.Handler):
+    """Forward Python ``logging`` records to a ROS logger (see :func:`forward_logging`)."""
+
+    def __init__(self, name: str, ros_logger) -> None:
+        super().__init__()
+        self._name = name
+        self._ros = ros_logger
+
+    def emit(self, record: logging.LogRecord) -> None:
+        # One call site per severity: rclpy refuses a call site whose severity changes.
+        level, text = record.levelno, self.format(record)
+        try:
+            if level >= logging.ERROR:
+                self._ros.error(text)
+            elif level >= logging.WARNING:
+                self._ros.warning(text)
+            elif level >= logging.INFO:
+                self._ros.info(text)
+            else:
+                self._ros.debug(text)
+        except Exception:  # noqa: B902 - a log line must never break the caller
+            self.handleError(record)
+
+    def close(self) -> None:
+        logger = logging.getLogger(self._name)
+        logger.removeHandler(self)
+        if not logger.handlers:
+            logger.propagate = True
+        super().close()
+
+
+def forward_logging(name: str, ros_logger) -> logging.Handler:
+    """Send the records of the Python logger ``name`` (INFO and up) to ``ros_logger``.
+
+    The libraries log with :mod:`logging` (no rclpy there); a node that owns one forwards
+    its logger, so each line appears once, on ``/rosout`` and the console, under the node's
+    name. Close the returned handler when the node goes.
+    """
+    handler = _RosLogHandler(name, ros_logger)
+    logger = logging.getLogger(name)
+    logger.addHandler(handler)
+    if logger.level == logging.NOTSET or logger.level > logging.INFO:
+        logger.setLevel(logging.INFO)
+    logger.propagate = False      # not also to the root logger's last-resort stderr line
+    return handler
 
 
 def drives_idle(nodes: Sequence[Node]) -> Optional[bool]:
