@@ -4,8 +4,10 @@ The suite runs as ``bringup`` and ``cdsm run`` run it: the nodes of
 :func:`cdsm_ros.ros.bringup.create_nodes` in one process, each on its own executor thread
 (:class:`cdsm_ros.ros.node_support.NodeThreadsExecutor`). A probe node (its own executor,
 the main thread) records the ``header.stamp`` of every ``motor_states`` message: the stamp
-is taken in the actuator's control timer callback, so its differences are the periods of
-the control loop itself, whatever the delivery delay to the probe.
+is taken in the actuator's state timer callback (in its executor), so its differences are
+the periods of the published states, whatever the delivery delay to the probe. The control
+loop itself (setpoints and safety checks) runs on a thread of its own: its periods are
+reported too (``control_thread_windows``, from :meth:`MotorController.recent_periods`).
 
 Windows of the same run: a short baseline (no computation, ``--baseline-seconds``); from a
 ``~/compute`` request with ``workspace.samples`` at its largest allowed value
@@ -148,10 +150,23 @@ def main(argv=None) -> dict:
             probe.spin_until(lambda: not job.is_alive(), 300, 'the thread computation')
             answer['thread_seconds'] = round(time.monotonic() - start, 2)
 
+        controller = next(n for n in nodes if n.get_name() == 'actuator_node').controller
+        loop: Dict[str, np.ndarray] = {}
+
+        def measured(name: str, run: Callable[[], None]) -> np.ndarray:
+            # Both clocks: motor_states (the state timer in the executor) and the control
+            # loop's own thread (its ticks during the window).
+            before = controller.status().ticks
+            periods = probe.window(run)
+            loop[name] = controller.recent_periods(controller.status().ticks - before)
+            return periods
+
         load_before = os.getloadavg()[0]
-        windows = {'baseline': probe.window(baseline(args.baseline_seconds)),
-                   'computing_in_worker_process': probe.window(worker)}
-        windows['baseline_as_long'] = probe.window(baseline(float(answer['seconds'])))
+        windows = {'baseline': measured('baseline', baseline(args.baseline_seconds)),
+                   'computing_in_worker_process': measured('computing_in_worker_process',
+                                                           worker)}
+        windows['baseline_as_long'] = measured('baseline_as_long',
+                                               baseline(float(answer['seconds'])))
         answer['load_average_1min'] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
         if args.thread:
             windows['computing_in_a_thread_before'] = probe.window(in_thread)
@@ -164,11 +179,17 @@ def main(argv=None) -> dict:
         'control_rate_hz': DEFAULTS['control_rate'], 'nominal_period_ms': 1e3 * nominal,
         'workspace_samples': args.samples, 'compute': answer,
         'windows': {name: figures(periods, nominal) for name, periods in windows.items()},
+        'control_thread_windows': {name: figures(periods, nominal)
+                                   for name, periods in loop.items() if periods.size},
         'goal': f'while computing: p99 <= {GOAL_P99} nominal, no period above {GOAL_MAX}',
     }
-    during = result['windows']['computing_in_worker_process']
-    quiet = meets_goal(result['windows']['baseline_as_long'])
-    result['goal_met'] = bool(answer.get('success')) and meets_goal(during)
+    during = [result[key]['computing_in_worker_process']
+              for key in ('windows', 'control_thread_windows')
+              if 'computing_in_worker_process' in result[key]]
+    quiet = all(meets_goal(result[key]['baseline_as_long'])
+                for key in ('windows', 'control_thread_windows')
+                if 'baseline_as_long' in result[key])
+    result['goal_met'] = bool(answer.get('success')) and all(meets_goal(w) for w in during)
     result['baseline_as_long_meets_goal'] = quiet
     result['verdict'] = (
         'goal met' if result['goal_met'] else

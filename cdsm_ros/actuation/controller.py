@@ -35,8 +35,10 @@ from cdsm_ros.actuation.spool import SpoolMapping
 
 _log = logging.getLogger(__name__)
 
-#: Control periods kept for the period statistics (about 10 s at 100 Hz).
+#: Control periods kept for the statistics (about 10 s at 100 Hz; the last ones count).
 PERIOD_WINDOW = 1000
+#: Control periods kept for :meth:`MotorController.recent_periods` (60 s at 100 Hz).
+PERIOD_HISTORY = 6000
 
 
 class RobotState(str, enum.Enum):
@@ -129,7 +131,7 @@ class MotorController:
         self._grace_until = 0.0
         self._last_send_ok = self._clock()
         self._ticks = 0
-        self._periods: Deque[float] = deque(maxlen=PERIOD_WINDOW)
+        self._periods: Deque[float] = deque(maxlen=PERIOD_HISTORY)
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
 
@@ -154,12 +156,17 @@ class MotorController:
 
     def period_stats(self) -> Dict[str, float]:
         """Control periods of the last ticks [s]: ``p50``, ``p99``, ``max`` (NaN: none yet)."""
-        with self._lock:
-            periods = np.array(self._periods)
+        periods = self.recent_periods(PERIOD_WINDOW)
         if periods.size == 0:
             return {'p50': float('nan'), 'p99': float('nan'), 'max': float('nan')}
         return {'p50': float(np.percentile(periods, 50)),
                 'p99': float(np.percentile(periods, 99)), 'max': float(periods.max())}
+
+    def recent_periods(self, count: int = PERIOD_HISTORY) -> np.ndarray:
+        """Return the last ``count`` control periods [s], oldest first, shape (<= count,)."""
+        with self._lock:
+            periods = list(self._periods)
+        return np.array(periods[-count:] if count > 0 else [], dtype=float)
 
     # --- the loop ----------------------------------------------------------------------------
 
