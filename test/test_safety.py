@@ -56,6 +56,8 @@ class SafetyRig(Rig):
         assert 'safe state' in self.node.last_refusal and why in self.node.last_refusal
         res = self.call('enable', True)
         assert not res.success and '~/clear_errors' in res.message
+        res = self.call('zero')
+        assert not res.success and 'safe state' in res.message
         return reason
 
     def recover(self):

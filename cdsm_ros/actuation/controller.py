@@ -472,9 +472,12 @@ class MotorController:
         Raises
         ------
         CommandRefused
-            A drive in doubt, or positions outside the limits.
+            The safe state, a drive in doubt, or positions outside the limits.
         """
         with self._lock:
+            if self._state is RobotState.SAFE:
+                raise CommandRefused(f'cannot zero in the safe state ({self._reason}): call '
+                                     '~/clear_errors first')
             faults = self._judge(self._clock(), expect=None)
             if faults:
                 raise CommandRefused(f'cannot zero: {summary(faults)}')
