@@ -213,7 +213,9 @@ def test_bad_bags_are_refused_by_name(bag, tmp_path):
     shutil.copytree(bag, cut)
     data = (cut / 'run_0.mcap').read_bytes()
     (cut / 'run_0.mcap').write_bytes(data[:len(data) // 2])
-    with pytest.raises(ValueError, match=r'bag .*cut cannot be read: '):
+    # Cut inside its only chunk: no complete message, said so (never a report of nothing).
+    with pytest.raises(ValueError, match=r'bag .*cut: no message in its storage file\(s\) '
+                                         r'\[.run_0.mcap.\].*cut before its first complete'):
         read_bag(cut)
 
 

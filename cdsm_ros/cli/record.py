@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import Optional
 
 from cdsm_ros.cli.common import finite_float, print_json
 from cdsm_ros.entry import release
@@ -30,13 +31,32 @@ def add_parser(sub) -> None:
     p.add_argument('--storage', '-s', choices=sorted(STORAGES), default='mcap',
                    help='storage plugin (default: mcap, as Jazzy)')
     p.add_argument('--duration', type=finite_float, metavar='S',
-                   help='stop after S seconds (default: until Ctrl-C)')
+                   help='stop S seconds after the first message received (discovery does '
+                        'not count; default: until Ctrl-C)')
     p.add_argument('--recover', metavar='DIR',
                    help='instead of recording: copy what a crashed recording DIR left into '
                         'a complete bag DIR_recovered (or --output) and print the message '
                         'counts; exits with status 1 when no message could be recovered (a '
                         'warning on stderr says so)')
     p.set_defaults(run=run, orderly_stop=True)   # StopRequest: Ctrl-C stops it in order
+
+
+class Deadline:
+    """When ``--duration`` is over: ``duration`` seconds after the first message.
+
+    Parameters
+    ----------
+    duration : float or None
+        Seconds to record from the first message; None: no end.
+    """
+
+    def __init__(self, duration: Optional[float]):
+        self.duration = duration
+
+    def over(self, first_message: Optional[float], now: float) -> bool:
+        """Return True once ``now`` is ``duration`` s past ``first_message`` (monotonic s)."""
+        return (self.duration is not None and first_message is not None
+                and now >= first_message + self.duration)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
         from cdsm_ros.recording.recover import recover
         result = recover(args.recover, args.output)
         print_json({'recovered': str(result.path), 'messages': result.messages,
-                    'counts': result.counts})
+                    'counts': result.counts, 'source_cut': result.stopped,
+                    'skipped_topics': result.skipped})
         if result.messages == 0:
             print(f'cdsm record: warning: no complete message found in {args.recover} (the '
                   'recorder died before its first flush, or the file is cut inside its first '
@@ -74,10 +95,13 @@ def run(args: argparse.Namespace) -> int:
             recorder = Recorder(output, args.topics or None, args.storage, context=context)
             executor.add_node(recorder)
             print(f'recording to {output} ({args.storage}); Ctrl-C to stop', file=sys.stderr)
-            end = None if args.duration is None else time.monotonic() + args.duration
+            if args.duration is not None:
+                print(f'--duration {args.duration:g} s counts from the first message',
+                      file=sys.stderr)
+            deadline = Deadline(args.duration)
             try:
-                spin_until(executor, lambda: stop.requested or (
-                    end is not None and time.monotonic() >= end))
+                spin_until(executor, lambda: stop.requested or deadline.over(
+                    recorder.first_message_time, time.monotonic()))
             except (KeyboardInterrupt, ExternalShutdownException):
                 pass
             counts = recorder.counts

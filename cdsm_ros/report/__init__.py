@@ -85,6 +85,7 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
         'bag': str(bag.path), 'storage': bag.storage, 'start_time_ns': bag.start_ns,
         'duration_s': bag.duration,
         'message_count': int(sum(len(t.times) for t in bag.topics.values())),
+        'notes': list(bag.notes),
         'topics': {t: topic_stats(tables[t]) for t in sorted(tables)},
         'tracking': track, 'tip': tip_summary(tip),
         'holds': [{'begin_s': h['begin'], 'end_s': h['end'],

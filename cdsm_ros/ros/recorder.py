@@ -1,20 +1,23 @@
 """The recorder node: raw (CDR) subscriptions to the suite's topics, written to a rosbag2 bag.
 
 ``ros2 bag record`` without rosbag2. Publishers of the requested topics are found through the
-ROS graph (type and offered QoS of each); a topic that appears later is picked up by a
-periodic discovery. The bag timestamp of a message is its receive time on the node's clock
-(as rosbag2 does), so ``use_sim_time`` is honoured. The bag is flushed every
+ROS graph (type, offered QoS and type hash of each). Each topic is subscribed as soon as its
+first publisher is discovered: the graph is rescanned every ``fast_discovery_period`` during
+the first ``fast_discovery_time`` seconds, then every ``discovery_period``. The bag
+timestamp of a message is its receive time on the node's clock (as rosbag2 does), so
+``use_sim_time`` is honoured. The bag is flushed every
 ``flush_period`` seconds, so a crash loses at most that much (see
 :mod:`cdsm_ros.recording.recover`).
 
 Parameters: ``output`` (bag directory), ``storage`` (mcap | sqlite3), ``topics`` (names,
 relative ones resolved in the node's namespace), ``discovery_period`` [s],
-``flush_period`` [s].
+``fast_discovery_period`` [s], ``fast_discovery_time`` [s], ``flush_period`` [s].
 """
 
 from __future__ import annotations
 
 import importlib
+import time
 from typing import Dict, List, Optional, Sequence
 
 from rclpy.node import Node
@@ -38,6 +41,15 @@ def bag_qos(profile: QoSProfile):
         profile.durability.value, profile.deadline.nanoseconds, profile.lifespan.nanoseconds,
         profile.liveliness.value, profile.liveliness_lease_duration.nanoseconds,
         profile.avoid_ros_namespace_conventions)
+
+
+def type_hash(infos) -> Optional[str]:
+    """Return the RIHS01 type hash the publishers announce, or None if absent or disagreeing.
+
+    rosbag2 writes it as the channel's ``topic_type_hash`` (``RIHS01_<64 hex>``).
+    """
+    hashes = {str(i.topic_type_hash) for i in infos} - {'INVALID'}
+    return hashes.pop() if len(hashes) == 1 else None
 
 
 def subscription_qos(offered: Sequence[QoSProfile], depth: int = 100) -> QoSProfile:
@@ -103,6 +115,14 @@ class Recorder(Node):
         discovery = declare(self, 'discovery_period', 0.2,
                             'period of the search for new publishers [s]', minimum=0.01,
                             maximum=60.0)
+        fast = declare(self, 'fast_discovery_period', 0.01,
+                       'period of the search for new publishers at start [s]', minimum=0.001,
+                       maximum=60.0)
+        self._fast_until = time.monotonic() + declare(
+            self, 'fast_discovery_time', 3.0,
+            'how long the search runs at fast_discovery_period after start [s]', minimum=0.0,
+            maximum=3600.0)
+        self._discovery_period = discovery
         flush = declare(self, 'flush_period', 1.0,
                         'period of the flush to disk (the most a crash loses) [s]',
                         minimum=0.01, maximum=3600.0)
@@ -110,7 +130,9 @@ class Recorder(Node):
         self._bag = BagWriter(output, storage).open()
         self._subs: Dict[str, object] = {}
         self._refused: Dict[str, str] = {}
-        self._discover_timer = self.create_timer(discovery, self.discover)
+        #: ``time.monotonic()`` when the first message was written (None: none yet).
+        self.first_message_time: Optional[float] = None
+        self._discover_timer = self.create_timer(min(fast, discovery), self._on_discovery)
         self._flush_timer = self.create_timer(flush, self._bag.flush)
         self.discover()
         self.get_logger().info(f'recording {len(self.topics)} topic(s) to {output} ({storage})')
@@ -135,12 +157,23 @@ class Recorder(Node):
         return [t for t in self.topics if t not in self._subs and t not in self._refused
                 and self.get_publishers_info_by_topic(t)]
 
+    def _on_discovery(self) -> None:
+        self.discover()
+        if self._fast_until is not None and time.monotonic() >= self._fast_until:
+            self._fast_until = None         # the start is over: the steady period from now on
+            self.destroy_timer(self._discover_timer)
+            self._discover_timer = self.create_timer(self._discovery_period, self.discover)
+
     def discover(self) -> None:
         """Subscribe to every requested topic that has publishers now (idempotent)."""
         if self._bag is None:
             return
-        for topic in self.topics:
-            if topic in self._subs or topic in self._refused:
+        wanted = [t for t in self.topics if t not in self._subs and t not in self._refused]
+        if not wanted:
+            return
+        present = {name for name, _ in self.get_topic_names_and_types()}
+        for topic in wanted:
+            if topic not in present:
                 continue
             infos = list(self.get_publishers_info_by_topic(topic))
             if not infos:
@@ -151,7 +184,8 @@ class Recorder(Node):
                 continue
             try:
                 msg_class = message_class(types[0])
-                self._bag.add_topic(topic, types[0], [bag_qos(i.qos_profile) for i in infos])
+                self._bag.add_topic(topic, types[0], [bag_qos(i.qos_profile) for i in infos],
+                                    type_hash=type_hash(infos))
             except (ImportError, AttributeError, ValueError) as exc:
                 self._refuse(topic, str(exc))
                 continue
@@ -168,6 +202,8 @@ class Recorder(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         if self._bag is not None:
             self._bag.write(topic, self.get_clock().now().nanoseconds, data)
+            if self.first_message_time is None:
+                self.first_message_time = time.monotonic()
 
     def close(self):
         """Stop recording and close the bag (metadata.yaml written); return its path."""
