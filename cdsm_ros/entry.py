@@ -9,7 +9,8 @@ are done a process that was asked to stop exits 0 without running, as nothing wa
 yet. The flag stays the handler until the command installs its own:
 :class:`~cdsm_ros.ros.node_support.StopRequest` takes a signal noted meanwhile as its own
 (:func:`pending`), and a command without an orderly stop calls :func:`release`. This module
-imports nothing heavy.
+imports nothing heavy. :func:`command_name` tells the command which executable it runs as
+(for ``--help`` and for log lines written before a node has a name).
 """
 
 import importlib
@@ -19,6 +20,7 @@ from typing import Callable, List, Optional
 
 _received: List[int] = []
 _installed: List[bool] = []
+_command: List[str] = []
 
 
 def _note(signum: int, frame: object) -> None:
@@ -30,6 +32,11 @@ def pending() -> Optional[int]:
     signum = _received[0] if _received else None
     _received.clear()
     return signum
+
+
+def command_name() -> Optional[str]:
+    """Return the name of the console script running (``'recorder'``, ...), or None."""
+    return _command[-1] if _command else None
 
 
 def release() -> None:
@@ -55,6 +62,7 @@ def _run(target: str, name: str) -> Callable[[], int]:
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, _note)
         _installed.append(True)
+        _command.append(name)
         module, _, func = target.partition(':')
         entry = getattr(importlib.import_module(module), func)
         if _received:

@@ -168,3 +168,22 @@ def test_arrays_are_read_only():
     m = mapping()
     with pytest.raises(ValueError):
         m.radius[0] = 1.0
+
+
+# --- refusal messages: why, without float noise ------------------------------------------------
+
+
+def test_refusals_show_enough_digits_and_no_float_noise():
+    m = SpoolMapping.uniform(3, 0.01, 0.085, 2.0)
+    with pytest.raises(LimitError) as caught:
+        m.check_angles([2.0000001, 0.0, 0.0])
+    assert 'motor_1 is 2.0000001 rad, outside the allowed range [-2, 2] rad' in \
+        str(caught.value)
+    with pytest.raises(LimitError) as caught:
+        m.check_lengths([0.1 + 0.006, 0.085, 0.085])        # 0.10600000000000001
+    assert str(caught.value) == ('cable length 0.106 m for motor_1 needs the motor angle -2.1 '
+                                 'rad, outside [-2, 2] rad (lengths [0.065, 0.105] m)')
+    with pytest.raises(LimitError) as caught:
+        m.rezeroed([-2.0000001, 0.0, 0.0])
+    assert 'motor_1 is at -2.0000001 rad' in str(caught.value)
+    assert 'allowed [-2, 2] rad' in str(caught.value)

@@ -8,12 +8,14 @@ import threading
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, qos_profile_parameter_events, QoSProfile
 from ros_harness import overrides
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
+from test_actuator_node import Rig
 from test_workspace_worker import pid_exists
 from visualization_msgs.msg import MarkerArray
 import workspace_faults
@@ -150,13 +152,6 @@ def test_answered_when_alone_under_a_stock_executor(ros, executor_class):
 
 
 BAD = [
-    ([('actuation.spool_radius', [-0.01, 0.01, 0.01])],
-     'actuation.spool_radius must be > 0 m, got [-0.01, 0.01, 0.01]'),
-    ([('actuation.spool_radius', [math.nan, 0.01, 0.01])],
-     'actuation.spool_radius: values must be finite, got [nan, 0.01, 0.01]'),
-    ([('actuation.rest_length', [0.085, 0.085])],
-     'actuation.rest_length: expected 3 values (one per motor), got 2'),
-    ([('actuation.angle_min', [-2.0, 3.0, -2.0])], 'actuation.angle_min must be < angle_max'),
     ([('workspace.boundary_grid', 1)],
      'workspace.boundary_grid = 1 is not allowed: 0 (no boundary grid) or an integer >= 2'),
     ([('workspace.length_source', 'foo')],
@@ -171,7 +166,14 @@ BAD = [
      'workspace.cable_length_min has 2 value(s) [0.08, 0.08]; the robot has 3 cable(s)'),
     ([('workspace.voxel_size', math.nan)], 'workspace.voxel_size'),     # refused by rcl
     ([('robot.cable_offset', [0.02, 0.02])], 'robot.cable_offset has 2 value(s)'),
-    ([('base_frame', '')], "base_frame = '' is not allowed"),
+    ([('base_frame', '')], 'base_frame must be a non-empty string'),
+    ([('frame_prefix', '/arm1/')], "frame_prefix = '/arm1/' must not start with \"/\""),
+    ([('frame_prefix', 'arm 1/')], 'must not contain whitespace'),
+    # The spool parameters follow the actuator: never set directly, whatever the value.
+    ([('actuation.zero_angle', [0.1, 0.0, 0.0])],
+     'actuation.zero_angle follows the actuator (/actuator_node)'),
+    ([('workspace.seed', 3), ('actuation.spool_radius', [0.02, 0.02, 0.02])],
+     'actuation.spool_radius follows the actuator'),
 ]
 
 
@@ -246,3 +248,80 @@ def test_destroying_the_node_stops_its_computation(ros):
     ros.executor.remove_node(node)
     node.destroy_node()                             # returns: no hang
     assert not pid_exists(pid)                      # and no orphan
+
+
+# --- frames and the actuator's spool parameters -----------------------------------------------
+
+
+def test_frame_prefix_is_in_every_published_frame_id(ros):
+    node, probe, client = make(ros, frame_prefix='arm1/')
+    assert node.frame_id == 'arm1/cdsm_base'
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    clouds, markers = [], []
+    probe.create_subscription(PointCloud2, '/workspace/points', clouds.append, latched)
+    probe.create_subscription(MarkerArray, '/workspace/markers', markers.append, latched)
+    assert ros.call(client, Trigger.Request(), timeout=60).success
+    ros.spin_until(lambda: clouds and markers, 10, 'cloud and markers')
+    assert clouds[-1].header.frame_id == 'arm1/cdsm_base'
+    assert {m.header.frame_id for m in markers[-1].markers} == {'arm1/cdsm_base'}
+
+
+def test_a_bad_frame_prefix_stops_the_node_at_start(ros):
+    with pytest.raises(ValueError, match='frame_prefix = .* must not start with'):
+        WorkspaceNode(context=ros.context,
+                      parameter_overrides=overrides({**SMALL, 'frame_prefix': '/x'}))
+
+
+def test_zero_on_the_actuator_is_followed_by_the_workspace_node(ros):
+    rig = Rig(ros)
+    node, probe, client = make(ros)
+    assert node.actuator_fqn == '/actuator_node'
+    ros.spin_until(lambda: rig.node.count_subscribers('/parameter_events') > 0, 10,
+                   "the workspace node's /parameter_events subscription")
+    rig.publish('motor_commands', [1.0, -0.5, 0.25])
+    rig.wait_lengths([0.075, 0.090, 0.0825])
+    assert rig.call('zero').success
+    stored = list(rig.node.get_parameter('actuation.zero_angle').value)
+    assert np.allclose(stored, [1.0, -0.5, 0.25], atol=1e-6)
+    ros.spin_until(lambda: list(node.get_parameter('actuation.zero_angle').value) == stored,
+                   10, "the workspace node's actuation.zero_angle to follow ~/zero")
+    # And ~/compute uses it: the box is the motor limits through the re-zeroed mapping.
+    response = ros.call(client, Trigger.Request(), timeout=60)
+    assert response.success, response.message
+
+
+class Spoofer:
+    """Publish ParameterEvents as if another node had changed its parameters."""
+
+    def __init__(self, ros, probe):
+        self.pub = probe.create_publisher(ParameterEvent, '/parameter_events',
+                                          qos_profile_parameter_events)
+        ros.spin_until(lambda: self.pub.get_subscription_count() > 0, 10,
+                       "the workspace node's /parameter_events subscription")
+
+    def changed(self, node_name, **values):
+        event = ParameterEvent(node=node_name)
+        event.changed_parameters = [Parameter(name.replace('__', '.'), value=v)
+                                    .to_parameter_msg() for name, v in values.items()]
+        self.pub.publish(event)
+
+
+def test_only_the_named_actuator_is_followed_and_its_values_are_checked(ros):
+    node, probe, client = make(ros, actuator_name='arm_actuator')
+    assert node.actuator_fqn == '/arm_actuator'
+    spoof = Spoofer(ros, probe)
+    spoof.changed('/actuator_node', actuation__spool_radius=[0.02] * 3)     # not followed
+    spoof.changed('/arm_actuator', actuation__spool_radius=[-0.01, 0.02, 0.02])    # refused
+    spoof.changed('/arm_actuator', actuation__rest_length=[0.09] * 3)       # taken, in order
+    ros.spin_until(lambda: list(node.get_parameter('actuation.rest_length').value)
+                   == [0.09] * 3, 10, 'the followed rest length')
+    assert list(node.get_parameter('actuation.spool_radius').value) == [0.01] * 3
+    spoof.changed('/arm_actuator', actuation__spool_radius=[0.02] * 3)
+    ros.spin_until(lambda: list(node.get_parameter('actuation.spool_radius').value)
+                   == [0.02] * 3, 10, 'the followed spool radius')
+
+
+def test_the_actuator_is_found_in_the_namespace(ros):
+    node = ros.add(WorkspaceNode(context=ros.context, namespace='arm1',
+                                 parameter_overrides=overrides(SMALL)))
+    assert node.actuator_fqn == '/arm1/actuator_node'

@@ -20,6 +20,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from cdsm_ros.actuation.errors import ConfigError, LimitError
+from cdsm_ros.numfmt import apart
 
 #: Relative slack of the angle limits for lengths at the ends of the range (rounding only).
 ANGLE_ROUNDING = 1e-9
@@ -206,9 +207,10 @@ class SpoolMapping:
         if np.any(bad):
             idx = tuple(np.argwhere(bad)[0])
             i = idx[-1]
+            value, low, high = apart(theta[idx], lo[i], hi[i])
             raise LimitError(
-                f'motor angle of {self.names[i]} is {theta[idx]:.6g} rad, outside the allowed '
-                f'range [{lo[i]:.6g}, {hi[i]:.6g}] rad' + self._cut_note(i))
+                f'motor angle of {self.names[i]} is {value} rad, outside the allowed '
+                f'range [{low}, {high}] rad' + self._cut_note(i))
         return np.clip(theta, lo, hi)
 
     def _slack(self) -> np.ndarray:
@@ -252,11 +254,11 @@ class SpoolMapping:
             idx = tuple(np.argwhere(bad)[0])
             i = idx[-1]
             shortest, longest = self.length_range()
+            angle, low, high = apart(theta[idx], lo[i], hi[i])
+            value, short, long = apart(length[idx], shortest[i], longest[i])
             raise LimitError(
-                f'cable length {float(length[idx])!r} m for {self.names[i]} needs the motor '
-                f'angle {float(theta[idx]):.9g} rad, outside [{float(lo[i])!r}, '
-                f'{float(hi[i])!r}] rad (lengths [{float(shortest[i])!r}, '
-                f'{float(longest[i])!r}] m)')
+                f'cable length {value} m for {self.names[i]} needs the motor angle {angle} '
+                f'rad, outside [{low}, {high}] rad (lengths [{short}, {long}] m)')
         return np.clip(theta, lo, hi)
 
     def rezeroed(self, angles) -> 'SpoolMapping':
@@ -284,9 +286,10 @@ class SpoolMapping:
         if bad.size:
             i = int(bad[0])
             now = float(self.angles_to_lengths(theta)[i])
+            value, low, high = apart(theta[i], lo[i], hi[i])
             raise LimitError(
-                f'{self.names[i]} is at {theta[i]:.6g} rad (cable {now:.6g} m), outside the '
-                f'allowed [{lo[i]:.6g}, {hi[i]:.6g}] rad (angle limits '
+                f'{self.names[i]} is at {value} rad (cable {now:.6g} m), outside the '
+                f'allowed [{low}, {high}] rad (angle limits '
                 f'[{self.angle_min[i]:.6g}, {self.angle_max[i]:.6g}] rad, cable lengths '
                 f'[{self.length_min[i]:.6g}, {self.length_max[i]:.6g}] m): move it back '
                 'inside before zeroing')

@@ -51,7 +51,8 @@ from cdsm_ros.actuation.config import ActuationConfig, SPEC as ACTUATION_SPEC
 from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.actuation.safety import DriveFault, FaultKind, judge
-from cdsm_ros.ros.node_support import declare, forward_logging, spin_node
+from cdsm_ros.ros.node_support import actuation_parameter_docs, declare, forward_logging
+from cdsm_ros.ros.node_support import ParameterDoc, spin_node
 from cdsm_ros.ros.parameters import declare_actuation_parameters
 
 DEFAULT_CABLE_NAMES = ['cable_1', 'cable_2', 'cable_3']
@@ -420,9 +421,20 @@ def _age(age: float) -> str:
     return 'inf' if math.isinf(age) else f'{age:.4f}'
 
 
+#: The parameters as the node declares them, for ``actuator_node --help`` (a test compares
+#: them with the node's declarations).
+HELP_PARAMETERS = {'actuator_node': [
+    *actuation_parameter_docs([n for n in ACTUATION_SPEC if n != 'zero_angle']),
+    *actuation_parameter_docs(['zero_angle'], read_only=False),
+    ParameterDoc('robot.cable_names', DEFAULT_CABLE_NAMES,
+                 'cable names in sensor_msgs/JointState, one per motor, same order',
+                 read_only=True),
+]}
+
+
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the actuator node (``ros2 run cdsm_ros actuator_node``)."""
-    return spin_node(ActuatorNode, args=args)
+    """Run the actuator node (``ros2 run cdsm_ros actuator_node``; ``--help``)."""
+    return spin_node(ActuatorNode, args=args, command='actuator_node')
 
 
 if __name__ == '__main__':

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
+from cdsm_ros.ros import actuator_node, kinematics_node, motor_sim_node, workspace_node
 from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
@@ -97,8 +98,15 @@ def destroy_nodes(nodes: List[Node]) -> None:
         node.destroy_node()
 
 
+#: Every node's parameters, for ``bringup --help`` (one params file sets them all).
+HELP_PARAMETERS = {
+    **motor_sim_node.HELP_PARAMETERS, **actuator_node.HELP_PARAMETERS,
+    **kinematics_node.HELP_PARAMETERS, **workspace_node.HELP_PARAMETERS,
+}
+
+
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the suite until Ctrl-C or SIGTERM (``ros2 run cdsm_ros bringup``).
+    """Run the suite until Ctrl-C or SIGTERM (``ros2 run cdsm_ros bringup``; ``--help``).
 
     Either signal, at any moment (start-up included), stops the suite in order: executor
     threads, nodes (the actuator first: drives idle), context; then ``bringup: stopped;

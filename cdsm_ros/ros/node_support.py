@@ -9,16 +9,25 @@ without its own signal handlers, the main thread spins until the flag is set
 (:func:`spin_until`), then :func:`shutdown` stops the executor threads, destroys the nodes
 (the actuator node makes the drives idle through the driver, the recorder closes its bag) and
 shuts the context down; :func:`report_drives` prints the one line saying the drives are idle.
+
+Before any of that, :func:`command_line` answers ``--help`` / ``-h`` (given before
+``--ros-args``) with the node module's docstring and its parameter table
+(:class:`ParameterDoc`, the module's ``HELP_PARAMETERS``, built from the same specs the node
+declares from), and refuses any other plain argument there: exit 0 or 2, without
+initialising rclpy or opening anything.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import logging
+import os
 import signal
 import sys
+import textwrap
 import threading
 from types import FrameType
-from typing import Callable, Dict, List, Optional, Sequence, TypeVar
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
@@ -113,6 +122,187 @@ def declare(node: Node, name: str, default, description: str, *,
         raise ValueError(f'parameter {name!r} has the wrong type: {exc}{hint}') from None
     except InvalidParameterValueException as exc:
         raise ValueError(f'parameter {name!r}: {exc} ({description})') from None
+
+
+@dataclass(frozen=True)
+class ParameterDoc:
+    """One parameter as :func:`declare` declares it, for a node's ``--help``.
+
+    Attributes
+    ----------
+    name : str
+        Full (dotted) name.
+    default : bool, int, float, str or list of one of them
+        Default value (its type is the parameter's type).
+    description : str
+        What it is, with its unit.
+    minimum, maximum : float, optional
+        Inclusive range (for arrays: of each element).
+    read_only : bool
+        True where a change needs a restart.
+    """
+
+    name: str
+    default: Any
+    description: str
+    minimum: Optional[float] = None
+    maximum: Optional[float] = None
+    read_only: bool = False
+
+
+def spec_parameter_docs(spec: Mapping[str, tuple], read_only: bool = False,
+                        names: Optional[Iterable[str]] = None) -> List[ParameterDoc]:
+    """Docs of a spec table ``name -> (default, description[, minimum, maximum])``.
+
+    The shape of :data:`cdsm_ros.workspace_setup.WORKSPACE_SPEC` (with a range) and of the
+    nodes' own tables (without); ``names`` picks and orders entries (default: all).
+    """
+    docs = []
+    for name in spec if names is None else names:
+        default, description, *bounds = spec[name]
+        lo, hi = (list(bounds) + [None, None])[:2]
+        docs.append(ParameterDoc(name, default, description, lo, hi, read_only))
+    return docs
+
+
+def robot_parameter_docs(read_only: bool = False) -> List[ParameterDoc]:
+    """Docs of the ``robot.*`` parameters, as ``declare_robot_parameters`` declares them."""
+    from cdsm_ros.kinematics.model import ROBOT_DEFAULTS
+    from cdsm_ros.ros.parameters import ROBOT_DESCRIPTIONS     # it imports this module
+    return [ParameterDoc(name, default, *ROBOT_DESCRIPTIONS[name], read_only=read_only)
+            for name, default in ROBOT_DEFAULTS.items()]
+
+
+def actuation_parameter_docs(names: Optional[Iterable[str]] = None,
+                             read_only: bool = True) -> List[ParameterDoc]:
+    """Docs of ``actuation.<name>``, as ``declare_actuation_parameters`` declares them."""
+    from cdsm_ros.actuation.config import PREFIX, RANGES, SPEC
+    docs = []
+    for name in SPEC if names is None else names:
+        default, description = SPEC[name]
+        lo, hi = RANGES.get(name, (None, None))
+        docs.append(ParameterDoc(PREFIX + name, default, description, lo, hi, read_only))
+    return docs
+
+
+def _show(value: Any) -> str:
+    """Write a value as a params file (YAML) does."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_show(v) for v in value) + ']'
+    return repr(value)
+
+
+def _bound(value: float) -> str:
+    return f'{value:g}' if isinstance(value, float) else str(value)
+
+
+def parameter_lines(docs: Sequence[ParameterDoc], width: int = 95) -> List[str]:
+    """Lines of the parameter table of ``--help``: name = default, range, flags, description."""
+    lines = []
+    for doc in docs:
+        head = f'  {doc.name} = {_show(doc.default)}'
+        if doc.minimum is not None or doc.maximum is not None:
+            lo = '-inf' if doc.minimum is None else _bound(doc.minimum)
+            hi = 'inf' if doc.maximum is None else _bound(doc.maximum)
+            each = 'each in' if isinstance(doc.default, (list, tuple)) else 'in'
+            head += f'  ({each} [{lo}, {hi}])'
+        if doc.read_only:
+            head += '  read-only'
+        lines.append(head)
+        lines.extend(textwrap.wrap(doc.description, width, initial_indent=' ' * 6,
+                                   subsequent_indent=' ' * 6))
+    return lines
+
+
+def usage(command: str, doc: Optional[str],
+          parameters: Optional[Mapping[str, Sequence[ParameterDoc]]]) -> str:
+    """Return the ``--help`` text of a node executable.
+
+    Parameters
+    ----------
+    command : str
+        Executable name.
+    doc : str, optional
+        The node module's docstring (what it does, its topics and services).
+    parameters : mapping of str to sequence of ParameterDoc, optional
+        Parameter tables by node name (one node; several for ``bringup``). None: the
+        docstring is all there is.
+
+    Returns
+    -------
+    str
+        Usage line, docstring, options, parameters.
+    """
+    lines = [f'usage: {command} [-h] [--ros-args [-p NAME:=VALUE] [--params-file FILE] '
+             '[-r __ns:=/NS] ...]', '']
+    if doc:
+        lines += [textwrap.dedent(doc).strip(), '']
+    lines += ['options:', '  -h, --help  show this text and exit (before --ros-args; nothing '
+              'is started)', '']
+    if parameters:
+        for node, docs in parameters.items():
+            lines.append(f'parameters of {node} (units in [...]; `ros2 param describe` '
+                         'shows the same):')
+            lines += parameter_lines(docs)
+            lines.append('')
+    else:
+        lines += ['parameters: as listed above; `ros2 param describe <node> <name>` shows '
+                  'each one with its range', '']
+    return '\n'.join(lines)
+
+
+def _plain_arguments(args: Optional[Sequence[str]]) -> List[str]:
+    """Return the arguments before ``--ros-args`` (``None``: ``sys.argv`` less the program)."""
+    argv = [str(a) for a in (sys.argv[1:] if args is None else args)]
+    if args is not None and argv and sys.argv and argv[0] == sys.argv[0]:
+        argv = argv[1:]                     # a whole argv (rclpy.init takes either)
+    return argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+
+
+def command_name(default: str = 'cdsm') -> str:
+    """Name of the running executable: the console script's, else ``sys.argv[0]``'s."""
+    name = entry.command_name()
+    if name:
+        return name
+    base = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ''
+    base = base[:-3] if base.endswith('.py') else base
+    return base if base and base not in ('-c', '__main__', 'pytest') else default
+
+
+def command_line(args: Optional[Sequence[str]], command: str,
+                 module: Optional[str]) -> Optional[int]:
+    """Answer ``--help`` and refuse unknown plain arguments, before anything starts.
+
+    Parameters
+    ----------
+    args : sequence of str, optional
+        The command line (``None``: ``sys.argv``); only what precedes ``--ros-args`` is
+        looked at (rclpy takes the rest).
+    command : str
+        Executable name, for the usage line and the error.
+    module : str, optional
+        The node module: its docstring and its ``HELP_PARAMETERS`` (a mapping of node name
+        to a :class:`ParameterDoc` sequence) make the help.
+
+    Returns
+    -------
+    int or None
+        0 after printing the help on stdout, 2 after a one-line error on stderr, None when
+        the node should run.
+    """
+    plain = _plain_arguments(args)
+    if any(arg in ('-h', '--help') for arg in plain):
+        mod = sys.modules.get(module) if module else None
+        print(usage(command, getattr(mod, '__doc__', None),
+                    getattr(mod, 'HELP_PARAMETERS', None)), flush=True)
+        return 0
+    if plain:
+        print(f'{command}: error: unrecognized argument {plain[0]!r} (ROS arguments go after '
+              '--ros-args; --help for the usage)', file=sys.stderr, flush=True)
+        return 2
+    return None
 
 
 #: What a node's start-up can raise for bad configuration: reported in one line, exit 1.
@@ -433,7 +623,8 @@ def report_drives(name: str, nodes: Sequence[Node]) -> None:
 
 def run_nodes(create: Callable[[], Sequence[Node]], args: Optional[Sequence[str]] = None,
               executor_factory: Callable[[], object] = NodeThreadsExecutor,
-              name: Optional[str] = None) -> int:
+              name: Optional[str] = None, *, command: Optional[str] = None,
+              module: Optional[str] = None) -> int:
     """Run nodes until SIGINT or SIGTERM: the Jazzy ``main`` pattern, safe against signals.
 
     Parameters
@@ -441,18 +632,29 @@ def run_nodes(create: Callable[[], Sequence[Node]], args: Optional[Sequence[str]
     create : callable
         Builds the nodes (called after :func:`init`), in creation order.
     args : sequence of str, optional
-        Command-line arguments (``--ros-args ...``); ``None`` means ``sys.argv``.
+        Command-line arguments (``--ros-args ...``); ``None`` means ``sys.argv``. ``--help``
+        before ``--ros-args`` prints the usage and returns 0 (:func:`command_line`).
     executor_factory : callable
         Executor to spin with (an rclpy executor or :class:`NodeThreadsExecutor`).
     name : str, optional
         Name in the log and in the drives line; default: the first node's name.
+    command : str, optional
+        Executable name for ``--help`` and for a start-up failure before any node exists
+        (default: ``name``, else :func:`command_name`).
+    module : str, optional
+        Module whose docstring and ``HELP_PARAMETERS`` make the help (default: that of
+        ``create``).
 
     Returns
     -------
     int
-        Process exit status: 0 on a signal or an external shutdown, 1 if the nodes could
-        not start (one FATAL line).
+        Process exit status: 0 on a signal, an external shutdown or ``--help``, 1 if the
+        nodes could not start (one FATAL line), 2 for an unknown argument.
     """
+    command = command or name or command_name()
+    early = command_line(args, command, module or getattr(create, '__module__', None))
+    if early is not None:
+        return early
     nodes: List[Node] = []
     executor = None
     status = 0
@@ -470,16 +672,18 @@ def run_nodes(create: Callable[[], Sequence[Node]], args: Optional[Sequence[str]
         except STARTUP_ERRORS as exc:
             # Configuration errors (bad parameters, CAN interface missing) end the process
             # with a one-line reason instead of a traceback.
-            rclpy.logging.get_logger(name or 'cdsm').fatal(f'{exc}')
+            # Before the node exists its name is unknown: the executable's stands for it.
+            rclpy.logging.get_logger(name or command).fatal(f'{exc}')
             status = 1
         finally:
-            shutdown(nodes, executor, name=name or 'cdsm')
-            report_drives(name or 'cdsm', nodes)
+            shutdown(nodes, executor, name=name or command)
+            report_drives(name or command, nodes)
     return status
 
 
 def spin_node(node_factory: Callable[[], N], args: Optional[Sequence[str]] = None,
-              executor_factory: Callable[[], Executor] = SingleThreadedExecutor) -> int:
+              executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
+              command: Optional[str] = None) -> int:
     """Run one node the Jazzy way: init, spin, and always destroy the node and shut down.
 
     See :func:`run_nodes` (SIGINT and SIGTERM stop it cleanly; the actuator node then says
@@ -493,11 +697,15 @@ def spin_node(node_factory: Callable[[], N], args: Optional[Sequence[str]] = Non
         Command-line arguments (``--ros-args ...``); ``None`` means ``sys.argv``.
     executor_factory : callable
         Executor to spin with.
+    command : str, optional
+        Executable name (``--help``, and the logger of a start-up failure before the node
+        exists); default: :func:`command_name`.
 
     Returns
     -------
     int
-        Process exit status: 0 on a signal or an external shutdown, 1 if the node could not
-        start.
+        Process exit status: 0 on a signal, an external shutdown or ``--help``, 1 if the node
+        could not start, 2 for an unknown argument.
     """
-    return run_nodes(lambda: [node_factory()], args, executor_factory)
+    return run_nodes(lambda: [node_factory()], args, executor_factory, command=command,
+                     module=getattr(node_factory, '__module__', None))

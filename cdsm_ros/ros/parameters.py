@@ -27,9 +27,10 @@ ROBOT_DESCRIPTIONS = {
                            CABLE_ANGLE_MAX),
     'robot.cable_names': ('names of the cables in cable_lengths (JointState), section-major',
                           None, None),
-    'robot.backbone_samples': ('poses per section in the backbone path (at most '
-                               f'{BACKBONE_SAMPLES_MAX}: the node keeps up with 100 Hz input)',
-                               1, BACKBONE_SAMPLES_MAX),
+    'robot.backbone_samples': ('poses per section in the backbone path, after its first '
+                               'pose, the base: 1 + section_count * backbone_samples poses in '
+                               f'all (at most {BACKBONE_SAMPLES_MAX}: the node keeps up with '
+                               '100 Hz input)', 1, BACKBONE_SAMPLES_MAX),
 }
 
 

@@ -38,8 +38,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from cdsm_ros.ros.node_support import declare, init, shutdown, spin_until
-from cdsm_ros.ros.node_support import STARTUP_ERRORS, StopRequest
+from cdsm_ros.ros.node_support import actuation_parameter_docs, command_line, declare, init
+from cdsm_ros.ros.node_support import ParameterDoc, robot_parameter_docs, shutdown
+from cdsm_ros.ros.node_support import spin_until, STARTUP_ERRORS, StopRequest
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, MOTOR_STATES
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
@@ -325,12 +326,38 @@ class TrialRunner(Node):
         return self.ok
 
 
+#: The parameters as the node declares them, for ``trial_runner --help`` (a test compares
+#: them with the node's declarations).
+HELP_PARAMETERS = {'trial_runner': [
+    ParameterDoc('trial_file', '', 'trial YAML to play (config/trials/)', read_only=True),
+    ParameterDoc('publish_rate', 50.0, 'setpoint publish rate [Hz]', 0.1, 1000.0, True),
+    ParameterDoc('start_timeout', 10.0, 'longest wait for the actuator to subscribe to the '
+                 'commands [s]', 0.0, 3600.0, True),
+    ParameterDoc('state_timeout', 3.0, 'longest wait, once the actuator has subscribed, for '
+                 'its /diagnostics and for motor_states to start the first ramp from [s]',
+                 0.0, 3600.0, True),
+    ParameterDoc('state_max_age', 0.5, 'oldest motor_states value the first ramp may start '
+                 'from [s]', 0.001, 3600.0, True),
+    ParameterDoc('actuator_name', 'actuator_node', "node name of the actuator, whose '<name>: "
+                 "can bus' /diagnostics status says whether it accepts commands",
+                 read_only=True),
+    ParameterDoc('min_subscribers', 1, 'subscribers each command topic needs before the '
+                 'trial starts', 0, 100),
+    *actuation_parameter_docs(LIMIT_PARAMS),
+    *robot_parameter_docs(read_only=True),
+]}
+
+
 def main(args: Optional[List[str]] = None) -> int:
     """Play ``trial_file`` and exit: 0 when played or stopped, 1 when refused or failed.
 
     Ctrl-C or SIGTERM stops the trial at once (the actuator holds the last setpoint) and
-    exits 0 after a clean shutdown.
+    exits 0 after a clean shutdown. ``--help`` prints the usage and exits 0; an unknown
+    argument before ``--ros-args`` exits 2.
     """
+    early = command_line(args, 'trial_runner', __name__)
+    if early is not None:
+        return early
     node = None
     executor = None
     status = 1

@@ -19,7 +19,16 @@ the node at start with one line.
 
 The sampled tip points go out on ``workspace/points`` (PointCloud2, at most
 ``workspace.cloud_max_points``) and the ellipsoid and hull on ``workspace/markers``, both
-transient-local so a late RViz still gets them.
+transient-local so a late RViz still gets them, in ``frame_prefix + base_frame``
+(``arm1/`` -> ``arm1/cdsm_base``, as the kinematics node names it).
+
+The spool parameters (``actuation.spool_radius``, ``winding_sign``, ``rest_length``,
+``zero_angle``, ``angle_min``, ``angle_max``) follow the actuator: the node listens to
+``/parameter_events`` and, when the node ``actuator_name`` (resolved in this node's
+namespace, like a topic name) declares or changes one of them (``~/zero`` stores the new
+zero in the actuator's ``actuation.zero_angle``), takes the new values (checked as any
+change is) and logs one line. Set from anywhere else they are refused: the actuator and the
+params file are where they come from, so the two nodes cannot disagree.
 """
 
 from __future__ import annotations
@@ -31,11 +40,12 @@ import threading
 from typing import Deque, Dict, List, Optional
 
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterEvent, SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, qos_profile_parameter_events, QoSProfile
+from rclpy.qos import ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA, Header
@@ -44,15 +54,43 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from cdsm_ros import topics
 from cdsm_ros.kinematics.workspace import WorkspaceResult
+from cdsm_ros.numfmt import num
 from cdsm_ros.ros.conversions import point_cloud
-from cdsm_ros.ros.node_support import declare, spin_node
+from cdsm_ros.ros.node_support import actuation_parameter_docs, declare, robot_parameter_docs
+from cdsm_ros.ros.node_support import spec_parameter_docs, spin_node
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
+from cdsm_ros.ros.tf import frame_problem
 from cdsm_ros.workspace_markers import marker_specs, stamp_marker_array
 from cdsm_ros.workspace_setup import prepare, SPOOL_PARAMS, WORKSPACE_SPEC
 from cdsm_ros.workspace_worker import Event, Outcome, Progress, WorkspaceWorker
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
+
+#: The ``actuation.*`` parameters that follow the actuator (see the module docstring).
+FOLLOWED = tuple(f'actuation.{name}' for name in SPOOL_PARAMS)
+
+#: The node's own parameters besides ``robot.*``, ``workspace.*`` and ``actuation.*``:
+#: name -> (default, description with unit).
+NODE_SPEC = {
+    'base_frame': ('cdsm_base', 'frame id of the manipulator base, before frame_prefix'),
+    'frame_prefix': ('', 'prefix of every frame id published (points, markers), '
+                         "e.g. 'arm1/' for one of two arms; empty: none"),
+    'actuator_name': ('actuator_node', 'node whose actuation.* spool parameters this node '
+                                       'follows (/parameter_events); relative names are in '
+                                       "this node's namespace"),
+}
+
+#: Why a set of a followed parameter from outside is refused.
+FOLLOW_REASON = ('{name} follows the actuator ({actuator}): it changes with the actuator '
+                 "(its ~/zero stores a new zero_angle) or with this node's params file, "
+                 'never directly')
+
+
+def _numbers(value) -> str:
+    if isinstance(value, list):
+        return '[' + ', '.join(_numbers(v) for v in value) + ']'
+    return num(value) if isinstance(value, float) else repr(value)
 
 
 def workspace_markers(result: WorkspaceResult, header: Header) -> MarkerArray:
@@ -101,14 +139,24 @@ class WorkspaceNode(Node):
         self._params: Dict[str, object] = declare_robot_parameters(self)
         for name, (default, text, lo, hi) in WORKSPACE_SPEC.items():
             self._params[name] = declare(self, name, default, text, minimum=lo, maximum=hi)
+        # Not read_only in the descriptor (that would refuse this node's own updates too):
+        # _on_set_parameters refuses every set but the ones _on_parameter_event makes.
         self._params.update(declare_actuation_parameters(self, SPOOL_PARAMS, read_only=False))
-        self._params['base_frame'] = declare(self, 'base_frame', 'cdsm_base',
-                                             'frame id of the manipulator base')
+        for name, (default, text) in NODE_SPEC.items():
+            self._params[name] = declare(self, name, default, text,
+                                         read_only=name == 'actuator_name')
         try:
             self._check(self._current_params())     # a bad params file: one line, no start
         except (TypeError, ValueError) as exc:
             raise ValueError(f'{self.get_name()}: {exc}') from None
+        actuator = str(self._params.pop('actuator_name'))
+        ns = self.get_namespace().rstrip('/')
+        #: Fully qualified name of the node whose spool parameters this one follows.
+        self.actuator_fqn = actuator if actuator.startswith('/') else f'{ns}/{actuator}'
+        self._following: Optional[int] = None       # thread id while taking the actuator's
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
+                                 qos_profile_parameter_events)
         self._pub_points = self.create_publisher(PointCloud2, topics.WORKSPACE_POINTS, LATCHED)
         self._pub_markers = self.create_publisher(MarkerArray, topics.WORKSPACE_MARKERS,
                                                   LATCHED)
@@ -141,13 +189,32 @@ class WorkspaceNode(Node):
     def _check(params: Dict[str, object]) -> None:
         """Raise ValueError (naming the parameter) unless ``~/compute`` can use ``params``."""
         prepare(params)
-        if not isinstance(params['base_frame'], str) or not params['base_frame']:
-            raise ValueError(f"base_frame = {params['base_frame']!r} is not allowed: a "
-                             'non-empty frame id')
+        for name in ('base_frame', 'frame_prefix', 'actuator_name'):
+            if name not in params:
+                continue
+            problem = frame_problem(name, params[name]) if name != 'actuator_name' else \
+                (None if isinstance(params[name], str) and params[name].strip('/') else
+                 f'{name} = {params[name]!r} is not allowed: a node name')
+            if problem:
+                raise ValueError(problem)
+
+    @property
+    def frame_id(self) -> str:
+        """The frame id of the outputs: ``frame_prefix + base_frame``."""
+        return self._frame_id(self._current_params())
+
+    @staticmethod
+    def _frame_id(params: Dict[str, object]) -> str:
+        return str(params['frame_prefix']) + str(params['base_frame'])
 
     def _on_set_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
         # The would-be parameter set: the current values with all the proposed changes, so
         # that related values (cable_length_min and _max) can change together.
+        if self._following != threading.get_ident():
+            followed = [p.name for p in parameters if p.name in FOLLOWED]
+            if followed:
+                return SetParametersResult(successful=False, reason=FOLLOW_REASON.format(
+                    name=', '.join(followed), actuator=self.actuator_fqn))
         values = self._current_params()
         for parameter in parameters:
             if parameter.name in values:
@@ -160,6 +227,36 @@ class WorkspaceNode(Node):
             return SetParametersResult(successful=False,
                                        reason=f'{type(exc).__name__}: {exc}')
         return SetParametersResult(successful=True)
+
+    def _on_parameter_event(self, event: ParameterEvent) -> None:
+        """Take the actuator's new spool parameters (declared at its start or changed)."""
+        if event.node != self.actuator_fqn:
+            return
+        changes = {}
+        for parameter in (*event.new_parameters, *event.changed_parameters):
+            if parameter.name in FOLLOWED:
+                value = parameter_value_to_python(parameter.value)
+                if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
+                    value = [float(v) for v in value]
+                if value != list(self.get_parameter(parameter.name).value):
+                    changes[parameter.name] = value
+        if not changes:
+            return
+        self._following = threading.get_ident()
+        try:
+            result = self.set_parameters_atomically(
+                [Parameter(name, value=value) for name, value in changes.items()])
+        except Exception as exc:     # noqa: B902 - a wrong type: keep running, say why
+            result = SetParametersResult(successful=False, reason=f'{type(exc).__name__}: '
+                                                                  f'{exc}')
+        finally:
+            self._following = None
+        text = ', '.join(f'{name} = {_numbers(value)}' for name, value in changes.items())
+        if result.successful:
+            self.get_logger().info(f'{text}: taken from {self.actuator_fqn}')
+        else:
+            self.get_logger().warning(f'{text} from {self.actuator_fqn} not taken: '
+                                      f'{result.reason}; keeping the previous values')
 
     def _compute_on_start(self) -> None:
         self._start_timer.cancel()
@@ -175,7 +272,7 @@ class WorkspaceNode(Node):
             self._job = _Job(future, params)
         started = self.worker.start(params, self._deliver,
                                     cloud_max_points=int(params['workspace.cloud_max_points']),
-                                    frame_id=str(params['base_frame']))
+                                    frame_id=self._frame_id(params))
         if not started:
             self._finish(Outcome(error='the workspace worker is closed (the node is shutting '
                                        'down)'))
@@ -217,8 +314,7 @@ class WorkspaceNode(Node):
 
     def _publish(self, outcome: Outcome, params: Dict[str, object]) -> None:
         result = outcome.result
-        header = Header(stamp=self.get_clock().now().to_msg(),
-                        frame_id=str(params['base_frame']))
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._frame_id(params))
         self._pub_points.publish(point_cloud(result.points, header))
         # Serialized by the worker: a big hull as Python messages costs ~90 ms of GIL here.
         self._pub_markers.publish(stamp_marker_array(
@@ -251,9 +347,18 @@ class WorkspaceNode(Node):
         return super().destroy_node()
 
 
+#: The parameters as the node declares them, for ``workspace_node --help``.
+HELP_PARAMETERS = {'workspace_node': [
+    *robot_parameter_docs(), *spec_parameter_docs(WORKSPACE_SPEC),
+    *actuation_parameter_docs(SPOOL_PARAMS, read_only=False),
+    *spec_parameter_docs(NODE_SPEC, names=['base_frame', 'frame_prefix']),
+    *spec_parameter_docs(NODE_SPEC, read_only=True, names=['actuator_name']),
+]}
+
+
 def main(args=None) -> int:
-    """Run workspace_node."""
-    return spin_node(WorkspaceNode, args)
+    """Run workspace_node (``--help`` for the usage)."""
+    return spin_node(WorkspaceNode, args, command='workspace_node')
 
 
 if __name__ == '__main__':
