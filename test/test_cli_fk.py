@@ -111,3 +111,38 @@ def test_usage_error_exits_2():
                           capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stdout == ''
     assert "invalid choice: 'km'" in proc.stderr
+
+
+def test_millimetres_without_units_warn_and_still_compute(capsys):
+    status, out, err = run(capsys, 'fk', '90', '70', '85')
+    assert status == 0
+    assert err == ("warning: cable lengths [90, 70, 85] m are 1000x the robot's range "
+                   '[0.065, 0.105] m: did you mean --units mm?\n')
+    assert_allclose(json.loads(out)['sections'][0]['arc_length'], 81.6667, atol=1e-4)
+    status, out, err = run(capsys, 'fk', '--units', 'mm', '0.09', '0.07', '0.085')
+    assert status == 0 and err.endswith('did you mean --units m?\n')
+    assert "robot's range [65, 105] mm" in err
+
+
+def test_unit_warning_follows_the_params_file(capsys, tmp_path):
+    params = tmp_path / 'long.yaml'
+    params.write_text(DEFAULT_PARAMS.read_text().replace(
+        'rest_length: [0.085, 0.085, 0.085]', 'rest_length: [0.5, 0.5, 0.5]'))
+    status, out, err = run(capsys, 'fk', '--params', str(params), '0.09', '0.07', '0.085')
+    assert status == 0 and err == ''
+    # Two sections, three motors: no range per cable, so relative to the cable offset d.
+    two = tmp_path / 'two.yaml'
+    two.write_text(DEFAULT_PARAMS.read_text().replace(
+        'section_count: 1', 'section_count: 2').replace(
+        'cable_offset: [0.020]', 'cable_offset: [0.020, 0.015]').replace(
+        'cable_angles: [1.5707963267948966, 3.6651914291880923, 5.759586531581287]',
+        'cable_angles: [1.5708, 3.6652, 5.7596, 0.5236, 2.618, 4.7124]').replace(
+        'cable_names: [cable_1, cable_2, cable_3]',
+        'cable_names: [c1, c2, c3, c4, c5, c6]'))
+    status, out, err = run(capsys, 'fk', '--params', str(two), '80', '85', '90', '165', '170',
+                           '160')
+    # The model refuses lengths > 100 m (exit 2); the warning still names the mistake first.
+    warning, error = err.splitlines()
+    assert status == 2 and 'L4 = 165.0 m is not allowed' in error
+    assert 'the cable offset d = 0.02 m' in warning
+    assert warning.endswith('did you mean --units mm?')

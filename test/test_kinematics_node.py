@@ -150,3 +150,16 @@ def test_bad_start_up_parameters_raise(ros):
     with pytest.raises(ValueError, match='robot.cable_angles has 3 value'):
         KinematicsNode(context=ros.context, parameter_overrides=overrides(
             {'robot.section_count': 2, 'robot.cable_offset': [0.02, 0.02]}))
+
+
+def test_millimetres_as_metres_warn_and_still_publish(setup):
+    node, probe = setup
+    probe.send([90.0, 70.0, 85.0])
+    probe.wait()
+    assert node.refused == 0 and node.unit_warnings == 1
+    assert 'cable lengths [90, 70, 85] m are' in node.last_unit_warning
+    assert node.last_unit_warning.endswith(
+        'did you mean lengths in mm (cable_lengths is in metres)?')
+    probe.send([0.09, 0.07, 0.085])
+    probe.wait(2)
+    assert node.unit_warnings == 1

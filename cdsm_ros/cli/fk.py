@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Any, Mapping, Optional, Tuple
 
 import numpy as np
 
 from cdsm_ros.cli.common import add_params_argument, print_json, read_params, UNITS
+from cdsm_ros.kinematics.length_scale import check_length_scale, range_for
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.rotations import matrix_to_quaternion
 
@@ -39,22 +42,59 @@ def _parse_lengths(texts) -> np.ndarray:
     return np.array(values)
 
 
+def actuation_length_range(params: Mapping[str, Any]) -> Optional[Tuple[np.ndarray, ...]]:
+    """Cable length range of the actuation of ``params`` (defaults filled in), or None.
+
+    Parameters
+    ----------
+    params : mapping
+        Flat parameters (``actuation.*`` are used).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray) or None
+        Shortest and longest cable length [m], each shape (n_motors,), of the spool mapping
+        (:meth:`~cdsm_ros.actuation.spool.SpoolMapping.length_range`); None when the
+        ``actuation.*`` values are not a valid configuration (``cdsm fk`` does not need them).
+    """
+    from cdsm_ros.actuation.config import ActuationConfig
+    from cdsm_ros.actuation.errors import ConfigError
+    try:
+        config = ActuationConfig.from_params(
+            {k: v for k, v in params.items() if k.startswith('actuation.')})
+    except (ConfigError, ValueError, TypeError):
+        return None
+    return config.spool.length_range()
+
+
+def _warn_units(given: np.ndarray, units: str, model: RobotModel, length_range,
+                bend_angle=None) -> None:
+    mistake = check_length_scale(given, model.geometry.cable_offset,
+                                 range_for(given, length_range), bend_angle, units)
+    if mistake is not None:
+        print(f'warning: {mistake.message(lambda u: f"--units {u}")}', file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     """Print the forward kinematics of the given cable lengths."""
-    model = RobotModel.from_params(read_params(args.params))
+    params = read_params(args.params)
+    model = RobotModel.from_params(params)
     scale = UNITS[args.units]
     given = _parse_lengths(args.lengths)
     if given.size != model.geometry.n_cables:
         raise ValueError(f'got {given.size} cable length(s), the robot has '
                          f'{model.geometry.n_cables} ({model.geometry.n_sections} section(s) '
                          'of 3 cables)')
+    length_range = actuation_length_range(params)
     try:
         result = model.forward(given * scale)
     except ValueError as exc:
+        _warn_units(given, args.units, model, length_range)
         if args.units == 'm':
             raise
         raise ValueError(f'{exc} (lengths given: {given.tolist()} {args.units})') from None
     c = result.config
+    _warn_units(given, args.units, model, length_range, c.bend_angle)
     sections = [{
         'arc_length': float(c.arc_length[k] / scale),
         'curvature': float(c.curvature[k] * scale),

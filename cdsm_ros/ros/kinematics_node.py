@@ -8,7 +8,11 @@ carries none): ``tip_pose`` (PoseStamped), ``backbone`` (Path), ``configuration`
 ``base_frame -> section_1 -> ... -> section_N`` on ``/tf`` with the same stamp and
 ``section_N -> tip_frame`` (identity) on ``/tf_static`` (see :mod:`cdsm_ros.ros.tf`). Every
 frame id carries ``frame_prefix`` (``arm1/`` -> ``arm1/cdsm_base``). Input the model refuses
-publishes nothing and logs a throttled warning.
+publishes nothing and logs a throttled warning. Cable lengths far outside what the robot
+can have (relative to its cable offset d and bend angles, see
+:mod:`cdsm_ros.kinematics.length_scale`), typically millimetres sent as metres, are still
+computed where the geometry is valid, with a warning that names the likely unit mistake, at
+most once per ``WARN_PERIOD`` per distinct cause.
 
 Changing the geometry at run time (``robot.*``, ``base_frame``, ``tip_frame``,
 ``frame_prefix``): a set of several parameters at once (SetParametersAtomically) is applied
@@ -23,6 +27,7 @@ order. A value invalid on its own is refused with the reason. ``publish_tf`` is 
 
 from __future__ import annotations
 
+import time
 from typing import Dict, List, Optional
 
 from geometry_msgs.msg import PoseStamped
@@ -36,6 +41,7 @@ from visualization_msgs.msg import MarkerArray
 
 from cdsm_ros import topics
 from cdsm_ros.kinematics.cables import CABLES_PER_SECTION, PAPER_CABLE_ANGLES
+from cdsm_ros.kinematics.length_scale import check_length_scale
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_msg
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
@@ -94,6 +100,9 @@ class KinematicsNode(Node):
         self.add_post_set_parameters_callback(self._apply)
         self.refused = 0        # count of refused inputs
         self.last_refusal = ''  # reason of the latest refusal
+        self.unit_warnings = 0          # inputs that looked given in the wrong unit
+        self.last_unit_warning = ''     # the latest such warning
+        self._unit_warned: Dict[str, float] = {}    # cause -> monotonic time last logged
         self.get_logger().info(
             f'{self._model.geometry.n_sections} section(s), cables {self._model.cable_names}, '
             f'd = {self._model.geometry.cable_offset.tolist()} m, frames {self._frames.base} '
@@ -122,15 +131,19 @@ class KinematicsNode(Node):
     # --- outputs ------------------------------------------------------------------------------
 
     def _on_lengths(self, msg: JointState) -> None:
+        lengths = None
         try:
             lengths = joint_positions(msg, self._model.cable_names)
             result = self._model.forward(lengths)
         except ValueError as exc:
+            if lengths is not None:
+                self._check_units(lengths)
             self.refused += 1
             self.last_refusal = str(exc)
             self.get_logger().warning(f'cable_lengths refused, nothing published: {exc}',
                                       throttle_duration_sec=WARN_PERIOD)
             return
+        self._check_units(lengths, result.config.bend_angle)
         if self.pending:
             self.get_logger().warning(f'parameter change pending: {self.pending}',
                                       throttle_duration_sec=PENDING_PERIOD)
@@ -147,6 +160,29 @@ class KinematicsNode(Node):
             self._pub_markers.publish(robot_markers(
                 result.backbone, result.section_ends, g.cable_offset, g.cable_angles,
                 self._model.backbone_samples, header))
+
+    def _check_units(self, lengths, bend_angle=None) -> None:
+        """Warn (once per WARN_PERIOD per cause) when the lengths look given in mm.
+
+        Parameters
+        ----------
+        lengths : numpy.ndarray, shape (n_cables,)
+            The input cable lengths [m].
+        bend_angle : numpy.ndarray, shape (n_sections,), optional
+            Their bend angles [rad] (None when the model refused them).
+        """
+        mistake = check_length_scale(lengths, self._model.geometry.cable_offset,
+                                     bend_angle=bend_angle)
+        if mistake is None:
+            return
+        self.unit_warnings += 1
+        self.last_unit_warning = mistake.message(
+            lambda u: f'lengths in {u} ({topics.CABLE_LENGTHS} is in metres)')
+        now = time.monotonic()
+        last = self._unit_warned.get(mistake.cause)
+        if last is None or now - last >= WARN_PERIOD:
+            self._unit_warned[mistake.cause] = now
+            self.get_logger().warning(self.last_unit_warning)
 
     def _update_tf(self) -> None:
         """Create or destroy the TF publishers as ``publish_tf`` says; send the static part."""
