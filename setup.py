@@ -9,6 +9,9 @@ PACKAGE = 'cdsm_ros'
 setup(
     name=PACKAGE,
     version='0.1.0',
+    # The flat layout said out loud: pip's editable install then uses a plain .pth file (the
+    # project root on sys.path) instead of an import hook that warns about shadowing folders.
+    package_dir={'': '.'},
     packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),

@@ -4,11 +4,20 @@ Aliases (``*name``) are refused: a 1.4 kB file of nested aliases (a "billion lau
 for 9 ** 9 values, and anything that walks it (``str()``, a flattening, a copy) runs for
 minutes. ROS 2 params files and trial files have no use for anchors and aliases; an anchor
 alone (``&name``) is harmless and accepted.
+
+Numbers are read as rcl's params-file parser reads them (``strtoll`` / ``strtod`` on the
+whole scalar), not as YAML 1.1 does, so a file means the same to `cdsm` and to the nodes:
+``5e-1``, ``1E3``, ``1e2``, ``1.5e3``, ``.5``, ``-2.5e+3`` and ``1.`` are floats (PyYAML's
+YAML 1.1 float needs a dot and a signed exponent, and reads ``5e-1`` as a string);
+``100``, ``-5``, ``0x10`` and ``010`` (octal) are integers; ``.inf``, ``-.inf`` and
+``.nan`` are floats; ``1_000``, ``1:30`` (sexagesimal) and ``0b101``, which YAML 1.1 reads as
+numbers, stay strings, as rcl leaves them (so a numeric field refuses them in both).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+import re
 from typing import Any, Type, Union
 
 import yaml
@@ -33,8 +42,25 @@ class _NoAliasLoader(yaml.SafeLoader):
         return super().compose_node(parent, index)
 
 
+_INT = 'tag:yaml.org,2002:int'
+_FLOAT = 'tag:yaml.org,2002:float'
+# What rcl_yaml_param_parser takes as an integer (strtoll, base 0) and as a double (strtod).
+_RCL_INT = re.compile(r'''^(?:[-+]?0[0-7]+
+                    |[-+]?(?:0|[1-9][0-9]*)
+                    |[-+]?0x[0-9a-fA-F]+)$''', re.X)
+_RCL_FLOAT = re.compile(r'''^(?:[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?
+                    |[-+]?[0-9]+[eE][-+]?[0-9]+
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$''', re.X)
+_NoAliasLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag not in (_INT, _FLOAT)]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_NoAliasLoader.add_implicit_resolver(_INT, _RCL_INT, list('-+0123456789'))
+_NoAliasLoader.add_implicit_resolver(_FLOAT, _RCL_FLOAT, list('-+0123456789.'))
+
+
 def read_yaml(path: Union[str, Path], what: str, error: Type[ValueError]) -> Any:
-    """Load ``path`` as ``yaml.safe_load`` does, refusing aliases.
+    """Load ``path`` as ``yaml.safe_load`` does, refusing aliases, with rcl's numbers.
 
     Parameters
     ----------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -42,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     sets = values.reshape(-1, n) * UNITS[args.units]
     if not args.output.lower().endswith('.png'):
         raise ValueError(f'--output {args.output!r} is not allowed: it must end in .png')
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)   # -o out/fig7.png
     path = shapes_figure(args.output, sets, params)
     tips = [model.forward(q, backbone=False).tip[:3, 3] / UNITS[args.units] for q in sets]
     print_json({'output': str(path), 'units': args.units,

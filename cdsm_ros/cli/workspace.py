@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 
 from cdsm_ros.cli.common import add_params_argument, print_json, read_params
@@ -48,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     result = compute_from_params(params, progress=progress)
     if args.plot:
         from cdsm_ros.workspace_plot import plot_workspace
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)   # --plot out/ws.png
         plot_workspace(result, args.plot)
         result.stats['plot'] = str(args.plot)
     print_json(result.stats)
