@@ -14,7 +14,10 @@ The content (namespaces, ids, colours; SI units):
 
 - ``workspace/ellipsoid`` id 0, SPHERE: centre and diameters of the axis-aligned ellipsoid
   of the statistics (:func:`cdsm_ros.kinematics.workspace.ellipsoid_of`);
-- ``workspace/hull`` id 1, TRIANGLE_LIST: the corners of every convex-hull face.
+- ``workspace/hull`` id 1, TRIANGLE_LIST: the corners of every convex-hull face;
+- ``workspace/mvee`` id 2, SPHERE: the minimum-volume enclosing ellipsoid of the statistics
+  (:func:`cdsm_ros.kinematics.workspace.mvee_of`): centre, orientation (its semi-axes along
+  the marker's x, y, z) and diameters; left out when the statistics have none.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ import struct
 from typing import List, Mapping, Sequence, Tuple
 
 import numpy as np
+
+from cdsm_ros.kinematics.rotations import matrix_to_quaternion
 
 #: visualization_msgs/Marker type and action constants used here.
 SPHERE = 2
@@ -44,13 +49,15 @@ class MarkerSpec:
     marker_type : int
         Marker type (:data:`SPHERE`, :data:`TRIANGLE_LIST`).
     position : tuple of 3 float
-        Pose position [m] (orientation: identity).
+        Pose position [m].
     scale : tuple of 3 float
         Scale [m] (SPHERE: diameters; TRIANGLE_LIST: 1).
     color : tuple of 4 float
         RGBA, 0..1.
     points : numpy.ndarray, shape (n, 3)
         Points [m] (TRIANGLE_LIST: three per face), float64.
+    orientation : tuple of 4 float
+        Pose orientation, quaternion (x, y, z, w); identity by default.
     """
 
     ns: str
@@ -60,6 +67,7 @@ class MarkerSpec:
     scale: Tuple[float, float, float]
     color: Tuple[float, float, float, float]
     points: np.ndarray
+    orientation: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
 
 
 def marker_specs(stats: Mapping[str, object], hull_triangles: np.ndarray) -> List[MarkerSpec]:
@@ -68,25 +76,35 @@ def marker_specs(stats: Mapping[str, object], hull_triangles: np.ndarray) -> Lis
     Parameters
     ----------
     stats : mapping
-        Workspace statistics (uses ``stats['ellipsoid']['center']`` and ``['semi_axes']`` [m]).
+        Workspace statistics (uses ``stats['ellipsoid']['center']`` and ``['semi_axes']`` [m],
+        and ``stats['mvee']`` ``center``, ``semi_axes`` [m] and ``rotation`` when present).
     hull_triangles : numpy.ndarray, shape (n_faces, 3, 3)
         Corner points of the hull's faces [m].
 
     Returns
     -------
     list of MarkerSpec
-        Ellipsoid (SPHERE) then hull (TRIANGLE_LIST).
+        Ellipsoid (SPHERE), hull (TRIANGLE_LIST), then the MVEE (SPHERE) if the statistics
+        have one.
     """
     e = stats['ellipsoid']
     centre = tuple(float(v) for v in e['center'])
     diameters = tuple(2 * float(v) for v in e['semi_axes'])
     points = np.ascontiguousarray(np.asarray(hull_triangles, dtype=float).reshape(-1, 3))
-    return [
+    specs = [
         MarkerSpec('workspace/ellipsoid', 0, SPHERE, centre, diameters, (0.2, 0.6, 1.0, 0.15),
                    np.empty((0, 3))),
         MarkerSpec('workspace/hull', 1, TRIANGLE_LIST, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0),
                    (1.0, 0.6, 0.1, 0.3), points),
     ]
+    m = stats.get('mvee') or {}
+    if m.get('rotation') is not None:
+        q = matrix_to_quaternion(np.asarray(m['rotation'], dtype=float))
+        specs.append(MarkerSpec(
+            'workspace/mvee', 2, SPHERE, tuple(float(v) for v in m['center']),
+            tuple(2 * float(v) for v in m['semi_axes']), (0.9, 0.2, 0.2, 0.12),
+            np.empty((0, 3)), tuple(float(v) for v in q)))
+    return specs
 
 
 class _CdrWriter:
@@ -150,7 +168,7 @@ def encode_marker_array(specs: Sequence[MarkerSpec], frame_id: str
         w.string(frame_id)
         w.string(m.ns)
         w.pack('iii', int(m.marker_id), int(m.marker_type), ADD)
-        w.pack('7d', *m.position, 0.0, 0.0, 0.0, 1.0)   # pose: position, identity orientation
+        w.pack('7d', *m.position, *m.orientation)   # pose: position, orientation (x y z w)
         w.pack('3d', *m.scale)
         w.pack('4f', *m.color)
         w.pack('iI', 0, 0)                          # lifetime: forever

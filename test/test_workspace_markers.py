@@ -43,3 +43,22 @@ def test_odd_string_lengths_and_an_empty_hull_keep_the_alignment():
         for faces in (0, 1, 5):
             tri = np.random.default_rng(faces).random((faces, 3, 3))
             check(WorkspaceResult(np.zeros((0, 3)), stats, tri), frame, 7, 9)
+
+
+def test_the_mvee_marker_is_an_oriented_sphere():
+    from cdsm_ros.kinematics.rotations import quaternion_to_matrix
+    result = compute_from_params({'workspace.samples': 3000})
+    msg = check(result, 'cdsm_base', 3, 4)
+    mvee = msg.markers[2]
+    e = result.stats['mvee']
+    assert mvee.ns == 'workspace/mvee' and mvee.id == 2 and mvee.type == mvee.SPHERE
+    o = mvee.pose.orientation
+    np.testing.assert_allclose(quaternion_to_matrix([o.x, o.y, o.z, o.w]), e['rotation'],
+                               atol=1e-12)
+    np.testing.assert_allclose([mvee.scale.x, mvee.scale.y, mvee.scale.z],
+                               2 * np.array(e['semi_axes']), rtol=1e-12)
+    p = mvee.pose.position
+    np.testing.assert_allclose([p.x, p.y, p.z], e['center'], rtol=1e-12)
+    # Statistics without an MVEE (an older result): the two markers only.
+    assert len(marker_specs({'ellipsoid': result.stats['ellipsoid']},
+                            result.hull_triangles)) == 2

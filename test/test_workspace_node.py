@@ -104,7 +104,7 @@ def test_outputs_are_latched_for_late_subscribers(ros):
     assert_allclose(pts, node.last_result.points, atol=1e-7)        # float32 on the wire
     assert clouds[0].header.frame_id == 'cdsm_base'
     kinds = {m.ns: m for m in markers[0].markers}
-    assert set(kinds) == {'workspace/ellipsoid', 'workspace/hull'}
+    assert set(kinds) == {'workspace/ellipsoid', 'workspace/hull', 'workspace/mvee'}
     assert len(kinds['workspace/hull'].points) % 3 == 0 and kinds['workspace/hull'].points
     # The worker's serialized markers are the message workspace_markers builds, same stamp.
     assert markers[0].markers[0].header.stamp == clouds[0].header.stamp

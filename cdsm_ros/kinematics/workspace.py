@@ -17,7 +17,14 @@ ellipsoid
     The axis-aligned ellipsoid whose semi-axes are half the extents of the tip points along
     x, y and z, centred on their bounding box: ``V = 4/3 pi a b c`` [m^3]. (This is the usual
     reading of "workspace approximated as an ellipsoid"; it is an approximation, larger than
-    the hull for a bowl-shaped workspace.)
+    the hull for a bowl-shaped workspace, and it need not enclose the points: a bowl's rim
+    reaches beyond it. Kept as the paper's figure 9 kind of ellipsoid.)
+mvee
+    The minimum-volume enclosing ellipsoid of the tip points (of the convex hull's
+    vertices, which have the same one), by Khachiyan's algorithm
+    (:func:`cdsm_ros.kinematics.ellipsoid.mvee`): centre, shape matrix ``A`` of
+    ``(x - c)^T A (x - c) <= 1``, semi-axes and their directions, volume [m^3], the
+    tolerance and the iterations. Every tip point is inside it.
 convex_hull
     Volume of the convex hull of the tip points (scipy / qhull) [m^3].
 voxels
@@ -34,6 +41,7 @@ from typing import Callable, Dict, Optional, Tuple
 import numpy as np
 
 from cdsm_ros.kinematics.cables import solve_lengths
+from cdsm_ros.kinematics.ellipsoid import mvee, TOLERANCE
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.pcc import section_transforms
 
@@ -208,6 +216,46 @@ def ellipsoid_of(points: np.ndarray) -> Dict[str, object]:
     }
 
 
+MVEE_DEFINITION = ("minimum-volume enclosing ellipsoid of the tip points (Khachiyan's "
+                   'algorithm on the convex hull vertices): (x - c)^T A (x - c) <= 1 for '
+                   'every tip point, volume within a factor (1 + tolerance)^1.5 of the '
+                   'minimum; V = 4/3 pi a b c, semi-axes a >= b >= c along the columns of '
+                   'rotation')
+
+
+def mvee_of(hull_triangles: np.ndarray, tol: float = TOLERANCE) -> Dict[str, object]:
+    """Minimum-volume enclosing ellipsoid of the hull vertices, as JSON-ready statistics.
+
+    Parameters
+    ----------
+    hull_triangles : numpy.ndarray, shape (n_faces, 3, 3)
+        Corner points of the convex hull's faces [m] (:func:`convex_hull`).
+    tol : float
+        Tolerance of :func:`cdsm_ros.kinematics.ellipsoid.mvee`.
+
+    Returns
+    -------
+    dict
+        ``definition``, ``tolerance``, ``center`` (3,) [m], ``matrix`` (3, 3) [1/m^2],
+        ``semi_axes`` (3,) [m], ``rotation`` (3, 3), ``volume`` [m^3], ``iterations``,
+        ``converged``, ``hull_vertices``; without a hull (flat points) the arrays are None
+        and the volume 0.
+    """
+    vertices = np.unique(np.asarray(hull_triangles, float).reshape(-1, 3), axis=0)
+    out: Dict[str, object] = {'definition': MVEE_DEFINITION, 'tolerance': float(tol),
+                              'hull_vertices': int(vertices.shape[0])}
+    if hull_triangles.shape[0] == 0:
+        out.update({'center': None, 'matrix': None, 'semi_axes': None, 'rotation': None,
+                    'volume': 0.0, 'iterations': 0, 'converged': False})
+        return out
+    e = mvee(vertices, tol)
+    out.update({'center': e['center'].tolist(), 'matrix': e['matrix'].tolist(),
+                'semi_axes': e['semi_axes'].tolist(), 'rotation': e['rotation'].tolist(),
+                'volume': e['volume'], 'iterations': e['iterations'],
+                'converged': e['converged']})
+    return out
+
+
 def convex_hull(points: np.ndarray) -> Tuple[float, np.ndarray]:
     """Return the convex hull of ``points`` (shape (n, 3)): volume [m^3] and faces.
 
@@ -266,7 +314,7 @@ def compute_workspace(model: RobotModel, lower, upper, *, samples: int = 200_000
     WorkspaceResult
         Tip points and statistics. Statistics keys: ``samples`` (requested, boundary, total,
         valid, impossible), ``sampling`` (method, seed, source, ranges), ``reach``,
-        ``reach_point``, ``ellipsoid``, ``convex_hull``, ``voxels``, ``bounds``,
+        ``reach_point``, ``ellipsoid``, ``mvee``, ``convex_hull``, ``voxels``, ``bounds``,
         ``elapsed_s``; lengths in m, volumes in m^3.
 
     Raises
@@ -306,6 +354,7 @@ def compute_workspace(model: RobotModel, lower, upper, *, samples: int = 200_000
         'reach': float(reach[best]),
         'reach_point': points[best].tolist(),
         'ellipsoid': ellipsoid_of(points),
+        'mvee': mvee_of(triangles),
         'convex_hull': {'volume': hull_volume, 'faces': int(triangles.shape[0])},
         'voxels': voxel_volume(points, voxel_size),
         'bounds': {'min': points.min(axis=0).tolist(), 'max': points.max(axis=0).tolist()},

@@ -94,7 +94,7 @@ def _numbers(value) -> str:
 
 
 def workspace_markers(result: WorkspaceResult, header: Header) -> MarkerArray:
-    """Ellipsoid (SPHERE) and convex hull (TRIANGLE_LIST) markers of a workspace result.
+    """Ellipsoid (SPHERE), convex hull (TRIANGLE_LIST) and MVEE (SPHERE) markers of a result.
 
     The message the node publishes, built from rclpy objects (the node itself publishes the
     same message serialized by its worker, :mod:`cdsm_ros.workspace_markers`).
@@ -102,11 +102,13 @@ def workspace_markers(result: WorkspaceResult, header: Header) -> MarkerArray:
     markers = []
     for spec in marker_specs(result.stats, result.hull_triangles):
         x, y, z = spec.position
+        qx, qy, qz, qw = spec.orientation
         sx, sy, sz = spec.scale
         r, g, b, a = spec.color
         marker = Marker(header=header, ns=spec.ns, id=spec.marker_id, type=spec.marker_type,
                         action=Marker.ADD,
-                        pose=Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(w=1.0)),
+                        pose=Pose(position=Point(x=x, y=y, z=z),
+                                  orientation=Quaternion(x=qx, y=qy, z=qz, w=qw)),
                         scale=Vector3(x=sx, y=sy, z=sz), color=ColorRGBA(r=r, g=g, b=b, a=a))
         marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
                          for p in spec.points]
