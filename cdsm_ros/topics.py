@@ -17,12 +17,20 @@ markers                    visualization_msgs/MarkerArray   kinematics_node
 workspace/points           sensor_msgs/PointCloud2          workspace_node [m]
 workspace/markers          visualization_msgs/MarkerArray   workspace_node
 /diagnostics               diagnostic_msgs/DiagnosticArray  actuator_node
+trial/schedule             std_msgs/String                  trial runner (see below)
 =========================  ===============================  ==========================
 
 ``configuration`` carries, per section k (1-based), four named entries in ``position``:
 ``section_<k>/arc_length`` [m], ``section_<k>/curvature`` [1/m],
 ``section_<k>/bending_plane`` [rad], ``section_<k>/bend_angle`` [rad] (a plot tool picks
 them out by name, e.g. ``/configuration/position[1]`` or by ``name``).
+
+``trial/schedule`` (transient-local, depth 1) carries one JSON message per trial played, sent
+when the first ramp starts: the trial's name, ``start_time_ns`` (the trial's start on the
+runner's clock, the clock of a bag's receive times) and per step its ``label``, ``kind``,
+``target`` (in the unit of its topic), ``angles_rad`` and ``ramp_begin_s``, ``ramp_end_s``,
+``hold_begin_s``, ``hold_end_s`` [s from the start]. ``cdsm report`` takes the holds from it
+(see :func:`cdsm_ros.ros.trial_runner.schedule_json`).
 """
 
 from typing import List
@@ -38,6 +46,7 @@ MARKERS = 'markers'
 WORKSPACE_POINTS = 'workspace/points'
 WORKSPACE_MARKERS = 'workspace/markers'
 DIAGNOSTICS = '/diagnostics'
+TRIAL_SCHEDULE = 'trial/schedule'
 
 #: Fields of the configuration topic, per section, in order.
 CONFIGURATION_FIELDS = ('arc_length', 'curvature', 'bending_plane', 'bend_angle')
@@ -56,6 +65,7 @@ SUITE_TOPICS = {
     WORKSPACE_POINTS: 'sensor_msgs/msg/PointCloud2',
     WORKSPACE_MARKERS: 'visualization_msgs/msg/MarkerArray',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    TRIAL_SCHEDULE: 'std_msgs/msg/String',
 }
 
 

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 import uuid
@@ -116,6 +117,13 @@ def test_trial_recorded_and_reported(suite, tmp_path):
     assert summary['tip']['path_length_m'] == pytest.approx(
         np.sum(np.linalg.norm(np.diff(xyz, axis=0), axis=1)))
     assert summary['tip']['reach_max_m'] == pytest.approx(np.max(np.linalg.norm(xyz, axis=1)))
+    # The trial's schedule is in the bag (once), and the holds are its holds.
+    (schedule,) = [json.loads(m.data) for _, m in msgs['/trial/schedule']]
+    assert [s['label'] for s in schedule['steps']] == [s.label for s in trial.steps]
+    assert summary['holds_from'].startswith('trial/schedule')
+    start = (schedule['start_time_ns'] - report.summary['start_time_ns']) * 1e-9
+    for hold, step in zip(summary['holds'], schedule['steps']):
+        assert hold['begin_s'] == pytest.approx(start + step['hold_begin_s'])
     # Three holds, and at the end of each the robot is where the trial sent it.
     model = RobotModel.from_params({})
     assert len(summary['holds']) == 3
@@ -149,12 +157,16 @@ def test_cdsm_trial_plays_and_records(suite, tmp_path):
     err = stderr.decode()
     assert proc.returncode == 0, err
     assert 'step 2/2 done' in err and f'messages to {bag}' in err
+    # The final progress line is ended before the runner's next log line.
+    assert re.search(r'step 2/2 done *\n', err), err
+    assert not re.search(r'step 2/2 done *\S', err), err
     with AnyReader([bag], default_typestore=TYPESTORE) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         last = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
             connections=[c for c in reader.connections if c.topic == '/cable_length_commands'])]
     assert counts['/cable_length_commands'] > 0 and counts['/tip_pose'] > 0
     assert counts['/motor_states'] > 0 and counts['/backbone'] > 0
+    assert counts['/trial/schedule'] == 1
     want = TrialLimits.from_params({}).bend_lengths([0.3], [1.0], [0.085])
     assert np.allclose(last[-1].data, want)
 

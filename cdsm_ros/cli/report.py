@@ -6,6 +6,10 @@ import argparse
 
 from cdsm_ros.cli.common import add_params_argument, finite_float, print_json, read_params
 
+#: Default of ``--min-hold`` [s]; equal to :data:`cdsm_ros.report.summary.DEFAULT_MIN_HOLD`
+#: (kept here so ``--help`` does not import matplotlib; a test compares them).
+DEFAULT_MIN_HOLD = 0.2
+
 
 def add_parser(sub) -> None:
     """Register ``report``."""
@@ -20,8 +24,13 @@ def add_parser(sub) -> None:
     p.add_argument('--output', '-o', metavar='DIR',
                    help='report directory (default: BAG_report beside the bag)')
     add_params_argument(p)
-    p.add_argument('--min-hold', type=finite_float, default=0.25, metavar='S',
-                   help='shortest constant command counted as a hold (default: 0.25 s)')
+    p.add_argument('--min-hold', type=finite_float, default=DEFAULT_MIN_HOLD, metavar='S',
+                   help='without a trial schedule in the bag (trial/schedule, recorded by '
+                        'cdsm trial --record, which gives every hold): shortest constant '
+                        'command counted as a hold (default: %(default)g s, below the '
+                        'shortest hold_time of the shipped trials, 0.25 s, with margin: a '
+                        'hold of exactly a hold_time of the trial is sampled a little shorter or '
+                        'longer)')
     p.set_defaults(run=run)
 
 

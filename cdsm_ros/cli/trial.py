@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import Optional, TextIO
 
 from cdsm_ros.cli.common import add_params_argument, finite_float, read_params
 from cdsm_ros.recording.bag_writer import STORAGES
@@ -46,9 +47,39 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run, orderly_stop=True)   # StopRequest: Ctrl-C stops it in order
 
 
-def _progress(sp) -> None:
-    sys.stderr.write(f'\r{sp.progress():<48}')
-    sys.stderr.flush()
+class ProgressLine:
+    """One progress line, rewritten in place (carriage return), ended with a newline once.
+
+    Parameters
+    ----------
+    stream : file-like, optional
+        Where to write (default: ``sys.stderr`` at the time of each write).
+    """
+
+    def __init__(self, stream: Optional[TextIO] = None):
+        self._stream = stream
+        self.open = False
+
+    @property
+    def stream(self) -> TextIO:
+        """The stream written to."""
+        return self._stream if self._stream is not None else sys.stderr
+
+    def __call__(self, sp) -> None:
+        """Show the setpoint's progress; the last one (``'done'``) ends the line."""
+        self.stream.write(f'\r{sp.progress():<48}')
+        self.open = True
+        if sp.phase == 'done':
+            self.end()
+        else:
+            self.stream.flush()
+
+    def end(self) -> None:
+        """End the line (if one is open), so whatever prints next starts on a new one."""
+        if self.open:
+            self.stream.write('\n')
+            self.open = False
+        self.stream.flush()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -106,7 +137,8 @@ def _play(args, params, trial) -> int:
                 # Start only once the recorder has every topic that has a publisher.
                 recorder.discover()
                 return not recorder.missing()
-            runner = TrialRunner(trial=trial, on_progress=_progress,
+            progress = ProgressLine()
+            runner = TrialRunner(trial=trial, on_progress=progress, before_log=progress.end,
                                  ready=recorder_ready if recorder else None,
                                  parameter_overrides=overrides, context=context)
             nodes.append(runner)
@@ -124,7 +156,7 @@ def _play(args, params, trial) -> int:
                                or stop.requested or time.monotonic() >= end, 0.05)
             except ExternalShutdownException:
                 stop.request()
-            sys.stderr.write('\n')
+            progress.end()
             if stop.requested and not runner.done:
                 where = f'at {runner.last.progress()}' if runner.last is not None else \
                     'before the first setpoint'

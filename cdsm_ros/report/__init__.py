@@ -16,15 +16,16 @@ import numpy as np
 
 from cdsm_ros.report import plots
 from cdsm_ros.report.bag import BagData, read_bag
-from cdsm_ros.report.summary import commands, hold_shapes, holds, tip_positions, tip_summary
-from cdsm_ros.report.summary import topic_stats, tracking
+from cdsm_ros.report.summary import commands, DEFAULT_MIN_HOLD, hold_shapes, holds
+from cdsm_ros.report.summary import schedule_holds, tip_positions, tip_summary, topic_stats
+from cdsm_ros.report.summary import tracking
 from cdsm_ros.report.tables import make_table, Table, write_csv
-from cdsm_ros.topics import CABLE_LENGTHS, MOTOR_STATES, SUITE_TOPICS
+from cdsm_ros.topics import CABLE_LENGTHS, MOTOR_STATES, SUITE_TOPICS, TRIAL_SCHEDULE
 from cdsm_ros.trials.limits import TrialLimits
 
 _log = logging.getLogger(__name__)
 
-__all__ = ['Report', 'make_report', 'read_bag']
+__all__ = ['DEFAULT_MIN_HOLD', 'Report', 'make_report', 'read_bag']
 
 
 @dataclass
@@ -47,7 +48,8 @@ def _suite_tables(bag: BagData, tables: Dict[str, Table]) -> Dict[str, Table]:
 
 
 def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] = None,
-                params: Optional[Mapping[str, Any]] = None, min_hold: float = 0.25) -> Report:
+                params: Optional[Mapping[str, Any]] = None,
+                min_hold: float = DEFAULT_MIN_HOLD) -> Report:
     """Write the report of one bag.
 
     Parameters
@@ -60,7 +62,8 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
         Flat parameters of the robot (``actuation.*``, ``robot.*``) for the spool mapping
         and model; default the built-in paper robot.
     min_hold : float
-        Shortest constant command counted as a hold [s].
+        Shortest constant command counted as a hold [s], when the bag has no
+        ``trial/schedule`` (with one, the holds are the schedule's).
 
     Raises
     ------
@@ -78,7 +81,15 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
     named = _suite_tables(bag, tables)
     cmds = commands(named, limits)
     track, track_series = tracking(named, cmds, limits)
-    windows = holds(cmds, bag.duration, min_hold)
+    planned = schedule_holds(bag)
+    if planned is not None:
+        windows = [w[:3] for w in planned]
+        labels = [w[3] for w in planned]
+        holds_from = f'{TRIAL_SCHEDULE} (the schedule of the trial)'
+    else:
+        windows = holds(cmds, bag.duration, min_hold)
+        labels = [None] * len(windows)
+        holds_from = f'commands constant for at least {min_hold:g} s (--min-hold)'
     shapes = hold_shapes(bag, named, windows, limits)
     tip = tip_positions(named, limits)      # once: from cable_lengths it runs the model
     summary: Dict[str, Any] = {
@@ -87,14 +98,15 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
         'message_count': int(sum(len(t.times) for t in bag.topics.values())),
         'notes': list(bag.notes),
         'topics': {t: topic_stats(tables[t]) for t in sorted(tables)},
-        'tracking': track, 'tip': tip_summary(tip),
-        'holds': [{'begin_s': h['begin'], 'end_s': h['end'],
+        'tracking': track, 'tip': tip_summary(tip), 'holds_from': holds_from,
+        'holds': [{'number': i + 1, 'label': label, 'begin_s': h['begin'], 'end_s': h['end'],
                    'commanded_angles_rad': [float(v) for v in w[2]],
                    'measured_lengths_m': None if h['lengths'] is None
                    else [float(v) for v in h['lengths']],
                    'tip_m': None if h['backbone'] is None
                    else [float(v) for v in h['backbone'][-1]],
-                   'backbone_from': h['source']} for h, w in zip(shapes, windows)],
+                   'backbone_from': h['source']}
+                  for i, (h, w, label) in enumerate(zip(shapes, windows, labels))],
         'plots': {}, 'plots_skipped': {},
     }
     report.summary = summary
@@ -135,12 +147,12 @@ def _plots(report: Report, named, cmds, track_series, shapes, tip,
             out / 'tracking_error.png', track_series[0], track_series[1], list(spool.names))
     else:
         skipped['tracking_error'] = 'needs motor_states and a command topic'
-    drawn = [(h['backbone'], f'hold {i + 1} ({h["begin"]:.1f}-{h["end"]:.1f} s)')
+    drawn = [(h['backbone'], f'hold {i + 1} ({h["begin"]:.1f}-{h["end"]:.1f} s)', str(i + 1))
              for i, h in enumerate(shapes) if h['backbone'] is not None]
     if drawn:
         report.plots['hold_shapes'] = plots.backbone_shapes(
             out / 'hold_shapes.png', [d[0] for d in drawn], [d[1] for d in drawn],
-            'Backbone at the end of each hold')
+            'Backbone at the end of each hold', numbers=[d[2] for d in drawn])
     else:
         skipped['hold_shapes'] = 'no holds with a backbone or cable lengths'
 

@@ -96,19 +96,42 @@ def tracking_error(path: Path, t: np.ndarray, err: np.ndarray, names: Sequence[s
     return _save(fig, path)
 
 
+def distinct_colors(n: int) -> np.ndarray:
+    """Return ``n`` pairwise different RGBA colours, shape (n, 4).
+
+    Up to 10 the default ``tab10`` colours, up to 20 ``tab20``, beyond that evenly spaced
+    along ``turbo`` (so no colour repeats however many holds a trial has).
+    """
+    if n <= 20:
+        return np.asarray(plt.get_cmap('tab10' if n <= 10 else 'tab20')(np.arange(n)),
+                          float).reshape(n, 4)
+    return np.asarray(plt.get_cmap('turbo')(np.linspace(0.0, 1.0, n)), float)
+
+
 def backbone_shapes(path: Path, shapes: List[np.ndarray], labels: List[str],
-                    title: str = 'Backbone shapes') -> Path:
-    """Backbones (each (m, 3) [m]) in 3D and in the XZ plane, like the paper's figs. 7/8."""
+                    title: str = 'Backbone shapes',
+                    numbers: Optional[Sequence[str]] = None) -> Path:
+    """Backbones (each (m, 3) [m]) in 3D and in the XZ plane, like the paper's figs. 7/8.
+
+    Every backbone has a colour of its own (:func:`distinct_colors`); ``numbers`` (e.g. the
+    hold numbers) are written beside each tip.
+    """
     fig = plt.figure(figsize=(11, 5))
     ax = fig.add_subplot(1, 2, 1, projection='3d')
     side = fig.add_subplot(1, 2, 2)
     pts = np.concatenate(list(shapes) + [np.zeros((1, 3))]) * MM
-    for shape, label in zip(shapes, labels):
+    colors = distinct_colors(len(shapes))
+    numbers = list(numbers) if numbers is not None else [None] * len(shapes)
+    for shape, label, color, number in zip(shapes, labels, colors, numbers):
         s = shape * MM
-        line, = ax.plot(s[:, 0], s[:, 1], s[:, 2], lw=2.5, label=label)
-        ax.scatter(*s[-1], color=line.get_color(), s=15)
-        side.plot(s[:, 0], s[:, 2], lw=2.5, color=line.get_color(), label=label)
-        side.plot(s[-1, 0], s[-1, 2], 'o', color=line.get_color(), ms=4)
+        ax.plot(s[:, 0], s[:, 1], s[:, 2], lw=2.5, label=label, color=color)
+        ax.scatter(*s[-1], color=color, s=15)
+        side.plot(s[:, 0], s[:, 2], lw=2.5, color=color, label=label)
+        side.plot(s[-1, 0], s[-1, 2], 'o', color=color, ms=4)
+        if number is not None:
+            ax.text(*s[-1], f' {number}', color=color, fontsize=7)
+            side.annotate(number, (s[-1, 0], s[-1, 2]), xytext=(3, 3),
+                          textcoords='offset points', color=color, fontsize=7)
     ax.set_xlabel('x [mm]')
     ax.set_ylabel('y [mm]')
     ax.set_zlabel('z [mm]')
@@ -118,7 +141,8 @@ def backbone_shapes(path: Path, shapes: List[np.ndarray], labels: List[str],
     side.set_title('XZ plane')
     side.set_aspect('equal', adjustable='datalim')
     side.grid(True, alpha=0.3)
-    side.legend(fontsize=7, loc='best')
+    side.legend(fontsize=7 if len(shapes) <= 12 else 5, loc='center left',
+                bbox_to_anchor=(1.02, 0.5), ncol=1 + len(shapes) // 15)
     fig.suptitle(title)
     return _save(fig, path)
 

@@ -10,13 +10,20 @@ Definitions (all times are bag receive times):
 - tip: ``tip_pose`` positions, or where that topic was not recorded, the model's tip from
   ``cable_lengths``; path length = sum of the distances between consecutive tips [m];
   reach = the largest distance of the tip from the base origin [m].
-- holds: intervals over which the commanded angles stay exactly constant for at least
-  ``min_hold`` seconds (up to the next different command or the end of the bag).
+- holds: from the trial's own schedule where the bag has it (``trial/schedule``, recorded by
+  ``cdsm trial --record``): each step's hold window, moved to bag time by the schedule's
+  ``start_time_ns``, cut at the end of the bag (a hold that begins after it is left out).
+  Otherwise from the data: intervals over which the commanded angles stay exactly constant
+  for at least ``min_hold`` seconds (up to the next different command or the end of the
+  bag). The default :data:`DEFAULT_MIN_HOLD` is below the shortest hold of every shipped
+  trial (0.25 s) with margin: a constant command of exactly a trial's hold time is seen as
+  a little shorter or longer, depending on where the setpoint samples fall.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 import math
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -25,8 +32,14 @@ import numpy as np
 from cdsm_ros.report.bag import BagData
 from cdsm_ros.report.tables import Table
 from cdsm_ros.topics import BACKBONE, CABLE_LENGTH_COMMANDS, CABLE_LENGTHS, MOTOR_COMMANDS
-from cdsm_ros.topics import MOTOR_STATES, TIP_POSE
+from cdsm_ros.topics import MOTOR_STATES, TIP_POSE, TRIAL_SCHEDULE
 from cdsm_ros.trials.limits import TrialLimits
+
+#: Default shortest constant command counted as a hold [s] when the bag has no schedule:
+#: below the shortest ``hold_time`` of config/trials/*.yaml (0.25 s), with margin.
+DEFAULT_MIN_HOLD = 0.2
+#: The ``format`` of ``trial/schedule`` messages this report reads.
+SCHEDULE_FORMAT = 'cdsm_ros/trial_schedule/1'
 
 
 def _f(value) -> Optional[float]:
@@ -166,8 +179,23 @@ def tip_summary(tip: Tuple[Optional[np.ndarray], Optional[np.ndarray], str]
 
 
 def holds(cmds: Optional[Commands], end_time: float,
-          min_hold: float = 0.25) -> List[Tuple[float, float, np.ndarray]]:
-    """(begin [s], end [s], commanded angles (n_motors,)) of every hold."""
+          min_hold: float = DEFAULT_MIN_HOLD) -> List[Tuple[float, float, np.ndarray]]:
+    """(begin [s], end [s], commanded angles (n_motors,)) of every hold found in the data.
+
+    Parameters
+    ----------
+    cmds : Commands or None
+        The commanded angles.
+    end_time : float
+        End of the bag [s], the end of a hold still in force at the end.
+    min_hold : float
+        Shortest constant command counted as a hold [s].
+
+    Returns
+    -------
+    list of tuple
+        One ``(begin, end, angles)`` per hold, in order.
+    """
     if cmds is None or not len(cmds.times):
         return []
     out = []
@@ -181,6 +209,46 @@ def holds(cmds: Optional[Commands], end_time: float,
             out.append((float(t0), float(t1), cmds.angles[begin]))
         begin = i
     return out
+
+
+def schedule_holds(bag: BagData) -> Optional[List[Tuple[float, float, np.ndarray, str]]]:
+    """Hold windows from the bag's ``trial/schedule`` messages, or None if it has none.
+
+    Parameters
+    ----------
+    bag : BagData
+        The bag.
+
+    Returns
+    -------
+    list of tuple or None
+        ``(begin [s], end [s], commanded angles (n_motors,) [rad], label)`` per hold, in bag
+        time, of every schedule message in order (a bag may hold several trials); None when
+        the bag has no readable schedule.
+    """
+    entry = bag.find(TRIAL_SCHEDULE)
+    if entry is None:
+        return None
+    out = []
+    found = False
+    end = bag.duration
+    for msg in entry.messages:
+        try:
+            info = json.loads(msg.data)
+            if info.get('format') != SCHEDULE_FORMAT:
+                continue
+            start = (int(info['start_time_ns']) - bag.start_ns) * 1e-9
+            steps = [(float(s['hold_begin_s']), float(s['hold_end_s']),
+                      np.asarray(s['angles_rad'], float), str(s['label']))
+                     for s in info['steps']]
+        except (ValueError, TypeError, KeyError, AttributeError):
+            continue
+        found = True
+        for b, e, angles, label in steps:
+            t0, t1 = start + b, min(start + e, end)
+            if t0 <= end and t1 > t0:
+                out.append((t0, t1, angles, label))
+    return out if found else None
 
 
 def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLimits):

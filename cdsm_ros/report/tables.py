@@ -9,8 +9,11 @@ and, for messages with a header, ``stamp`` [s since the epoch]; then per type:
   a message's size);
 - geometry_msgs/PoseStamped: ``position.x/y/z`` [m], ``orientation.x/y/z/w``;
 - nav_msgs/Path: ``poses`` (count) and the last pose's ``end.x/y/z`` [m];
-- everything else: a count of its main sequence where there is one (``status``, ``markers``,
-  points for PointCloud2).
+- sensor_msgs/PointCloud2: ``points`` (count); its CSV has one row per point instead:
+  ``bag_time_ns``, ``time``, ``stamp``, ``message`` (0-based index of the cloud in the topic),
+  ``x``, ``y``, ``z`` [m] (from the cloud's float32/float64 ``x``, ``y``, ``z`` fields; a
+  cloud without them keeps the one-row-per-message CSV);
+- everything else: a count of its main sequence where there is one (``status``, ``markers``).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import csv
 from dataclasses import dataclass
 import math
 from pathlib import Path
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
@@ -33,6 +36,8 @@ class Table:
     topic: str
     msgtype: str
     columns: Dict[str, np.ndarray]
+    #: Per message, its points (k, 3) [m] (PointCloud2 topics only), for the CSV.
+    points: Optional[List[np.ndarray]] = None
 
     def __len__(self) -> int:
         return len(self.columns['bag_time_ns'])
@@ -98,6 +103,48 @@ def _count_rows(msgs: List[Any]) -> Dict[str, List[float]]:
     return {}
 
 
+POINT_CLOUD2 = 'sensor_msgs/msg/PointCloud2'
+#: PointField datatypes the CSV reads: FLOAT32 and FLOAT64.
+_FLOAT_TYPES = {7: 'f4', 8: 'f8'}
+
+
+def cloud_xyz(msg: Any) -> np.ndarray:
+    """Return the x, y, z of every point of a PointCloud2, shape (width * height, 3) [m].
+
+    Reads the ``x``, ``y`` and ``z`` fields at their offsets (float32 or float64, either
+    byte order), ``point_step`` bytes per point and ``row_step`` bytes per row.
+
+    Raises
+    ------
+    ValueError
+        A field missing or not a float, or data shorter than the layout says.
+    """
+    fields = {f.name: f for f in msg.fields}
+    order = '>' if msg.is_bigendian else '<'
+    names, formats, offsets = [], [], []
+    for axis in 'xyz':
+        f = fields.get(axis)
+        if f is None or f.datatype not in _FLOAT_TYPES:
+            raise ValueError(f'PointCloud2 field {axis!r} is missing or not float32/float64')
+        names.append(axis)
+        formats.append(order + _FLOAT_TYPES[f.datatype])
+        offsets.append(int(f.offset))
+    width, height, step = int(msg.width), int(msg.height), int(msg.point_step)
+    dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                      'itemsize': step})
+    data = bytes(msg.data)
+    rows = []
+    for r in range(height):
+        begin = r * int(msg.row_step)
+        chunk = data[begin:begin + width * step]
+        if len(chunk) < width * step:
+            raise ValueError(f'PointCloud2 data has {len(data)} bytes, fewer than its '
+                             f'{height} x {width} points of {step} bytes')
+        pts = np.frombuffer(chunk, dtype=dtype, count=width)
+        rows.append(np.stack([pts[a].astype(float) for a in 'xyz'], axis=-1))
+    return np.concatenate(rows) if rows else np.zeros((0, 3))
+
+
 _ROWS = {
     'sensor_msgs/msg/JointState': _joint_rows,
     'std_msgs/msg/Float64MultiArray': _array_rows,
@@ -117,7 +164,13 @@ def make_table(entry: TopicMessages, start_ns: int) -> Table:
         cols['stamp'] = np.asarray(stamps, dtype=np.int64) * 1e-9
     for name, values in _ROWS.get(entry.msgtype, _count_rows)(msgs).items():
         cols[name] = np.asarray(values, dtype=float)
-    return Table(entry.topic, entry.msgtype, cols)
+    points = None
+    if entry.msgtype == POINT_CLOUD2:
+        try:
+            points = [cloud_xyz(m) for m in msgs]
+        except (ValueError, AttributeError, TypeError):
+            points = None
+    return Table(entry.topic, entry.msgtype, cols, points)
 
 
 def csv_name(topic: str) -> str:
@@ -125,23 +178,30 @@ def csv_name(topic: str) -> str:
     return topic.strip('/').replace('/', '__') + '.csv'
 
 
+def _cell(name: str, v) -> Any:
+    if name == 'bag_time_ns':
+        return int(v)
+    if isinstance(v, float) and math.isnan(v):
+        return ''
+    return repr(float(v))
+
+
 def write_csv(table: Table, directory: Path) -> Path:
-    """Write one row per message; NaN is written as an empty cell."""
+    """Write one row per message (per point for a point cloud); NaN is an empty cell."""
     path = Path(directory) / csv_name(table.topic)
-    names = list(table.columns)
+    names = [n for n in table.columns
+             if table.points is None or n in ('bag_time_ns', 'time', 'stamp')]
+    cols = [table.columns[n] for n in names]
     with path.open('w', newline='', encoding='utf-8') as f:
         writer = csv.writer(f)
-        writer.writerow(names)
-        cols = [table.columns[n] for n in names]
-        for i in range(len(table)):
-            row = []
-            for name, col in zip(names, cols):
-                v = col[i]
-                if name == 'bag_time_ns':
-                    row.append(int(v))
-                elif isinstance(v, float) and math.isnan(v):
-                    row.append('')
-                else:
-                    row.append(repr(float(v)))
-            writer.writerow(row)
+        if table.points is None:
+            writer.writerow(names)
+            for i in range(len(table)):
+                writer.writerow([_cell(n, c[i]) for n, c in zip(names, cols)])
+            return path
+        writer.writerow(names + ['message', 'x', 'y', 'z'])
+        for i, pts in enumerate(table.points):
+            head = [_cell(n, c[i]) for n, c in zip(names, cols)] + [i]
+            for p in pts:
+                writer.writerow(head + [repr(float(v)) for v in p])
     return path

@@ -14,6 +14,10 @@ when the actuator's ``refused_commands`` count grows, or its drives are disabled
 while it plays; after the last setpoint it waits for one more diagnostics message to see the
 last commands accepted.
 
+When the first ramp starts it publishes the whole schedule once on ``trial/schedule``
+(``std_msgs/String``, JSON, transient-local: see :func:`schedule_json`), so a recording of
+the trial holds its steps and ``cdsm report`` finds every hold from it.
+
 When the trial has been played (or has failed), :attr:`TrialRunner.done` is true and
 :meth:`TrialRunner.wait` returns; ``main`` then shuts down. Nothing calls ``sys.exit`` in a
 callback.
@@ -26,6 +30,7 @@ as the other nodes).
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from typing import Callable, Dict, List, Optional, Tuple
@@ -35,14 +40,16 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from cdsm_ros.ros.node_support import actuation_parameter_docs, command_line, declare, init
 from cdsm_ros.ros.node_support import ParameterDoc, robot_parameter_docs, shutdown
 from cdsm_ros.ros.node_support import spin_until, STARTUP_ERRORS, StopRequest
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, MOTOR_STATES
+from cdsm_ros.topics import TRIAL_SCHEDULE
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
 from cdsm_ros.trials import Trial, TrialError, TrialLimits
 
@@ -50,6 +57,44 @@ from cdsm_ros.trials import Trial, TrialError, TrialLimits
 LIMIT_PARAMS = ('motor_names', 'spool_radius', 'winding_sign', 'rest_length', 'zero_angle',
                 'angle_min', 'angle_max', 'velocity_limit')
 TOPIC_OF = {MOTOR_ANGLES: MOTOR_COMMANDS, CABLE_LENGTHS: CABLE_LENGTH_COMMANDS}
+#: ``format`` of the JSON on ``trial/schedule``.
+SCHEDULE_FORMAT = 'cdsm_ros/trial_schedule/1'
+#: QoS of ``trial/schedule``: one latched message, so a late subscriber (a recorder) gets it.
+SCHEDULE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def schedule_json(schedule: Schedule, start_time_ns: int) -> str:
+    """Return the JSON text published on ``trial/schedule`` for one played trial.
+
+    Parameters
+    ----------
+    schedule : Schedule
+        The schedule being played.
+    start_time_ns : int
+        The trial's start (time 0 of the schedule) on the runner's clock [ns].
+
+    Returns
+    -------
+    str
+        ``{"format", "name", "start_time_ns", "duration_s", "steps": [{"label", "kind",
+        "target", "angles_rad", "ramp_begin_s", "ramp_end_s", "hold_begin_s",
+        "hold_end_s"}, ...]}``; ``target`` is in the unit of the step's topic (motor
+        angles [rad] or cable lengths [m]), times are seconds from the start.
+    """
+    steps = []
+    for i, step in enumerate(schedule.trial.steps):
+        begin = schedule.begin_of(i + 1)
+        steps.append({'label': step.label, 'kind': step.kind,
+                      'target': [float(v) for v in step.values],
+                      'angles_rad': [float(v) for v in step.angles],
+                      'ramp_begin_s': begin, 'ramp_end_s': begin + step.ramp_time,
+                      'hold_begin_s': begin + step.ramp_time,
+                      'hold_end_s': begin + step.ramp_time + step.hold_time})
+    return json.dumps({'format': SCHEDULE_FORMAT, 'name': schedule.trial.name,
+                       'start_time_ns': int(start_time_ns), 'duration_s': schedule.duration,
+                       'steps': steps})
 
 
 class TrialRunner(Node):
@@ -63,6 +108,9 @@ class TrialRunner(Node):
         An already validated trial (then ``trial_file`` is not read).
     on_progress : callable, optional
         Called with each :class:`~cdsm_ros.trials.Setpoint` published.
+    before_log : callable, optional
+        Called (no arguments) before the runner logs that the trial failed or was done, so a
+        progress line rewritten in place can be ended first.
     ready : callable, optional
         Extra start condition (e.g. a recorder has subscribed), polled while waiting.
     **kwargs
@@ -76,8 +124,10 @@ class TrialRunner(Node):
 
     def __init__(self, node_name: str = 'trial_runner', trial: Optional[Trial] = None,
                  on_progress: Optional[Callable[[Setpoint], None]] = None,
-                 ready: Optional[Callable[[], bool]] = None, **kwargs):
+                 ready: Optional[Callable[[], bool]] = None,
+                 before_log: Optional[Callable[[], None]] = None, **kwargs):
         super().__init__(node_name, **kwargs)
+        self._before_log = before_log
         try:
             self._setup(trial, on_progress, ready)
         except Exception:
@@ -127,6 +177,8 @@ class TrialRunner(Node):
         self._pubs: Dict[str, object] = {
             kind: self.create_publisher(Float64MultiArray, TOPIC_OF[kind], 10)
             for kind in (MOTOR_ANGLES, CABLE_LENGTHS) if kind in kinds}
+        # Created now, so a recorder discovers it before the start; published at the start.
+        self._schedule_pub = self.create_publisher(String, TRIAL_SCHEDULE, SCHEDULE_QOS)
         # motor name -> (position [rad], receive time [s]); only recent values start a ramp.
         self._measured: Dict[str, Tuple[float, float]] = {}
         self.create_subscription(JointState, MOTOR_STATES, self._on_states, 10)
@@ -221,7 +273,12 @@ class TrialRunner(Node):
             return
         self.state, self.error = 'failed', reason
         self._timer.cancel()
+        self._log_begins()
         self.get_logger().error(reason)
+
+    def _log_begins(self) -> None:
+        if self._before_log is not None:
+            self._before_log()
 
     # --- playing ---------------------------------------------------------------------------
 
@@ -259,6 +316,7 @@ class TrialRunner(Node):
     def _finish(self) -> None:
         self.state = 'done'
         self._timer.cancel()
+        self._log_begins()
         self.get_logger().info(f'trial {self.trial.name!r} done: {self.published} '
                                'setpoints published')
 
@@ -317,6 +375,8 @@ class TrialRunner(Node):
             return
         self._refused_at_start = refused
         self.state, self._t0 = 'playing', now
+        self._schedule_pub.publish(String(data=schedule_json(
+            self.schedule, int(round(now * 1e9)))))
 
     def wait(self, executor, timeout: Optional[float] = None) -> bool:
         """Spin ``executor`` until :attr:`done` (or ``timeout`` s of wall time); return ok."""
