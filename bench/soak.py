@@ -44,22 +44,28 @@ def _rss_and_threads() -> Dict[str, int]:
 
 
 def _faults(rng: random.Random, node_ids) -> List[tuple]:
-    """(name, inject(sim), remove(sim)) of every fault the soak injects."""
+    """(name, inject(sim), remove(sim), settle [s]) of every fault the soak injects.
+
+    ``settle``: how long the fault lingers once removed (frames delayed by a latency still
+    arrive, late and out of order, for that long): the recovery waits for it.
+    """
     n = rng.choice(list(node_ids))
 
     def setter(attr, value):
         return lambda sim: setattr(sim, attr, value)
 
     return [
-        (f'axis error on node {n}', lambda sim: sim.raise_axis_error(n), lambda sim: None),
-        (f'silence of node {n}', lambda sim: sim.silence(n), lambda sim: sim.silence(n, False)),
+        (f'axis error on node {n}', lambda sim: sim.raise_axis_error(n), lambda sim: None, 0.0),
+        (f'silence of node {n}', lambda sim: sim.silence(n), lambda sim: sim.silence(n, False),
+         0.0),
         (f'lost heartbeats of node {n}', lambda sim: sim.mute(n, heartbeats=True),
-         lambda sim: sim.mute(n, heartbeats=False)),
+         lambda sim: sim.mute(n, heartbeats=False), 0.0),
         (f'lost encoder frames of node {n}', lambda sim: sim.mute(n, encoders=True),
-         lambda sim: sim.mute(n, encoders=False)),
-        ('90 % frame drop', setter('drop_probability', 0.9), setter('drop_probability', 0.0)),
-        ('0.6 s latency', setter('delay', 0.6), setter('delay', 0.0)),
-        (f'node {n} leaves closed loop', lambda sim: sim.disarm(n), lambda sim: None),
+         lambda sim: sim.mute(n, encoders=False), 0.0),
+        ('90 % frame drop', setter('drop_probability', 0.9), setter('drop_probability', 0.0),
+         0.0),
+        ('0.6 s latency', setter('delay', 0.6), setter('delay', 0.0), 0.7),
+        (f'node {n} leaves closed loop', lambda sim: sim.disarm(n), lambda sim: None, 0.0),
     ]
 
 
@@ -148,6 +154,7 @@ def run_soak(duration: float, seed: int = 0, healthy: tuple = (2.0, 6.0),
         periods: List[dict] = []
         next_report = t0 + report_every
         events: List[dict] = []
+        unexpected: List[dict] = []
         published = lost = refused_healthy = 0
         while time.monotonic() - t0 < duration:
             # A healthy phase: play the trial from where the drives are.
@@ -171,18 +178,29 @@ def run_soak(duration: float, seed: int = 0, healthy: tuple = (2.0, 6.0),
             _wait(lambda: actuator.accepted_commands + actuator.refused_commands
                   - accepted0 - refused0 >= sent, 2.0)
             got = actuator.accepted_commands - accepted0
+            refused = actuator.refused_commands - refused0
             published += sent
-            lost += sent - got
-            refused_healthy += actuator.refused_commands - refused0
+            lost += sent - got - refused
+            refused_healthy += refused
+            status = controller.status()
+            if status.state is not RobotState.ENABLED:
+                # Safe without an injected fault: a finding, reported (and recovered from).
+                unexpected.append({'t_s': round(time.monotonic() - t0, 2),
+                                   'reason': status.reason})
+                log(f'{time.monotonic() - t0:7.1f} s  UNEXPECTED safe state: {status.reason}')
+                call('clear_errors', Trigger.Request())
+                call('enable', SetBool.Request(data=True))
+                continue
             if time.monotonic() - t0 >= duration:
                 break
-            name, inject, remove = rng.choice(_faults(rng, sim.node_ids))
+            name, inject, remove, settle = rng.choice(_faults(rng, sim.node_ids))
             injected = time.monotonic()
             inject(sim)
             detected = _wait(lambda: controller.status().state is RobotState.SAFE, 5.0)
             latency = time.monotonic() - injected if detected else None
             reason = controller.status().reason
             remove(sim)
+            time.sleep(settle)
             _wait(lambda: not actuator.bus.stale(), 5.0)
             back = False
             for _ in range(20):
@@ -216,6 +234,7 @@ def run_soak(duration: float, seed: int = 0, healthy: tuple = (2.0, 6.0),
         'duration_s': duration, 'seed': seed,
         'commands': {'published_while_healthy': published, 'lost_while_healthy': lost,
                      'refused_while_healthy': refused_healthy},
+        'unexpected_safe_states': unexpected,
         'faults': {'injected': len(events), 'detected': sum(e['detected'] for e in events),
                    'recovered': sum(e['recovered'] for e in events),
                    'latency_max_s': max(latencies) if latencies else None,
@@ -228,6 +247,7 @@ def run_soak(duration: float, seed: int = 0, healthy: tuple = (2.0, 6.0),
         'every_fault_detected': report['faults']['detected'] == len(events),
         'safe_within_timeout_plus_2_periods': bool(latencies) and max(latencies) <= bound,
         'no_lost_command_while_healthy': lost == 0 and refused_healthy == 0,
+        'no_safe_state_without_a_fault': not unexpected,
         'rss_growth_under_5_percent': growth < 0.05,
     }
     return report

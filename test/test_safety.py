@@ -204,7 +204,11 @@ def test_a_dead_can_interface(rig):
     # The IDLE frames cannot reach the drives then: only their own CAN watchdog can stop them
     # (the README says so); the host still goes safe, refuses everything and says why.
     rig.node.bus.bus.shutdown()
-    rig.assert_safe('no heartbeat', idle=())
+    # Silent drives and failing sends both pass their 0.5 s timeout: either may be first.
+    rig.ros.spin_until(lambda: rig.state() is RobotState.SAFE, what='the safe state')
+    reason = rig.node.controller.status().reason
+    why = 'no heartbeat' if 'no heartbeat' in reason else 'CAN sends failing'
+    rig.assert_safe(why, idle=())
     assert rig.node.bus.stats().send_failures > 0 or rig.node.bus.stats().receive_errors > 0
 
 

@@ -24,4 +24,5 @@ def test_short_soak_detects_every_fault_and_loses_no_command():
     commands = report['commands']
     assert commands['published_while_healthy'] > 0
     assert commands['lost_while_healthy'] == 0 and commands['refused_while_healthy'] == 0
+    assert report['unexpected_safe_states'] == []
     print(report['control_period_s'], report['resources'])
