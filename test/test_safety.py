@@ -23,6 +23,13 @@ from cdsm_ros.actuation.protocols.odrive import AxisState, ODriveError
 from cdsm_ros.actuation.safety import FaultKind, judge, OnFault
 
 IDS = (1, 2, 3)
+#: A silence passes the heartbeat and the encoder timeouts alike: either may fire first.
+SILENCE = ('no heartbeat', 'no encoder frame')
+
+
+def silence_of(node_id: int) -> tuple:
+    """Return the reasons a silence of drive ``node_id`` may be named by."""
+    return tuple(f'motor_{node_id} (node {node_id}): {w}' for w in SILENCE)
 
 
 class SafetyRig(Rig):
@@ -38,9 +45,16 @@ class SafetyRig(Rig):
         return self.node.controller.status().state
 
     def assert_safe(self, why, idle=IDS):
+        """Check the safe state; ``why``: a text of the reason, or a tuple of alternatives.
+
+        Alternatives are for a fault that passes several timeouts at once (a silence stops
+        heartbeats and encoder frames alike): whichever fired first names the reason.
+        """
         ros = self.ros
         ros.spin_until(lambda: self.state() is RobotState.SAFE, what='the safe state')
         reason = self.node.controller.status().reason
+        if isinstance(why, tuple):
+            why = next((w for w in why if w in reason), why[0])
         assert why in reason, reason
         ros.spin_until(lambda: all(not self.sim.motor(n).closed_loop for n in idle),
                        what=f'drives {idle} idle')
@@ -136,7 +150,7 @@ def test_axis_error_of_one_drive_makes_every_drive_idle(rig):
 
 def test_a_silent_drive_makes_every_drive_idle(rig):
     rig.sim.silence(3)
-    rig.assert_safe('motor_3 (node 3): no heartbeat', idle=(1, 2))
+    rig.assert_safe(silence_of(3), idle=(1, 2))
     assert _status(rig, 'motor_3').level == DiagnosticStatus.STALE
     res = rig.call('clear_errors')
     assert res.success
@@ -178,14 +192,14 @@ def test_a_fault_whose_heartbeat_never_arrives(rig):
 
 def test_ninety_percent_frame_drop(rig):
     rig.sim.drop_probability = 0.9
-    rig.assert_safe('no heartbeat')
+    rig.assert_safe(SILENCE)
     rig.sim.drop_probability = 0.0
     rig.recover()
 
 
 def test_latency_of_0_6_s(rig):
     rig.sim.delay = 0.6
-    rig.assert_safe('no heartbeat')
+    rig.assert_safe(SILENCE)
     rig.call('clear_errors')
     res = rig.call('enable', True)         # the drives answer too late to be trusted
     assert not res.success
@@ -204,11 +218,7 @@ def test_a_dead_can_interface(rig):
     # The IDLE frames cannot reach the drives then: only their own CAN watchdog can stop them
     # (the README says so); the host still goes safe, refuses everything and says why.
     rig.node.bus.bus.shutdown()
-    # Silent drives and failing sends both pass their 0.5 s timeout: either may be first.
-    rig.ros.spin_until(lambda: rig.state() is RobotState.SAFE, what='the safe state')
-    reason = rig.node.controller.status().reason
-    why = 'no heartbeat' if 'no heartbeat' in reason else 'CAN sends failing'
-    rig.assert_safe(why, idle=())
+    rig.assert_safe(SILENCE + ('CAN sends failing',), idle=())
     assert rig.node.bus.stats().send_failures > 0 or rig.node.bus.stats().receive_errors > 0
 
 
@@ -249,7 +259,7 @@ def test_use_sim_time_does_not_stop_the_control_loop(ros):
     r.wait_lengths([0.080] * 3, what='a command carried out under use_sim_time')
     r.ros.spin_until(lambda: len(r.motors) >= 20, what='motor_states under use_sim_time')
     r.sim.silence(1)
-    r.assert_safe('motor_1 (node 1): no heartbeat', idle=(2, 3))
+    r.assert_safe(silence_of(1), idle=(2, 3))
 
 
 def test_the_trial_fails_when_a_drive_faults(ros):
