@@ -308,7 +308,10 @@ def test_zero_six_times_at_the_limit_cannot_wind_past_it(rig):
         rig.publish('motor_commands', hi)
         rig.ros.spin_until(lambda: np.allclose(rig.sim_positions(), hi, atol=1e-6),
                            what='the drives at the top of the allowed range')
-        rig.ros.spin_until(lambda: not rig.node.bus.stale(), what='fresh feedback')
+        # The host zeroes on what the drives *report*: wait for the report of the arrival
+        # (a report from the moment of a small overshoot past the limit is refused).
+        rig.ros.spin_until(lambda: np.allclose(rig.node.bus.positions()[0], hi, atol=1e-5)
+                           and not rig.node.bus.stale(), what='the arrival reported')
         assert rig.call('zero').success
     assert np.all(rig.sim_positions() <= 2.0 + 1e-6)
     rig.publish('motor_commands', [2.5, 0.0, 0.0])

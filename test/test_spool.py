@@ -184,6 +184,13 @@ def test_refusals_show_enough_digits_and_no_float_noise():
     assert str(caught.value) == ('cable length 0.106 m for motor_1 needs the motor angle -2.1 '
                                  'rad, outside [-2, 2] rad (lengths [0.065, 0.105] m)')
     with pytest.raises(LimitError) as caught:
-        m.rezeroed([-2.0000001, 0.0, 0.0])
-    assert 'motor_1 is at -2.0000001 rad' in str(caught.value)
+        m.rezeroed([-2.000002, 0.0, 0.0])         # past the 1e-6 rad of encoder slack
+    assert 'motor_1 is at -2.000002 rad' in str(caught.value)
     assert 'allowed [-2, 2] rad' in str(caught.value)
+
+
+def test_a_zero_at_the_limit_allows_the_encoder_quantisation():
+    m = SpoolMapping.uniform(3, 0.01, 0.085, 2.0)
+    m.rezeroed([2.0 + 2e-7, -2.0 - 2e-7, 0.0])          # float32 turns of a drive at 2 rad
+    with pytest.raises(LimitError, match='motor_1 is at 2.00001 rad'):
+        m.rezeroed([2.00001, 0.0, 0.0])

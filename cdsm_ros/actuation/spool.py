@@ -24,6 +24,10 @@ from cdsm_ros.numfmt import apart
 
 #: Relative slack of the angle limits for lengths at the ends of the range (rounding only).
 ANGLE_ROUNDING = 1e-9
+#: Slack [rad] of the limits for a *measured* angle in :meth:`SpoolMapping.rezeroed`: the
+#: drives report float32 turns (about 2e-7 rad of quantisation near 2 rad), so a drive held
+#: exactly at its limit can read a hair past it.
+MEASURED_ANGLE_SLACK = 1e-6
 
 
 def _vector(name: str, value, n: Optional[int]) -> np.ndarray:
@@ -281,7 +285,7 @@ class SpoolMapping:
         """
         theta = self._as_input(angles, 'motor angle', 'rad').reshape(self.n_motors)
         lo, hi = self.angle_range()
-        slack = self._slack()
+        slack = np.maximum(self._slack(), MEASURED_ANGLE_SLACK)
         bad = np.flatnonzero((theta < lo - slack) | (theta > hi + slack))
         if bad.size:
             i = int(bad[0])
