@@ -235,7 +235,7 @@ def test_enable_with_a_silent_drive_is_refused(ros):
     r.sim.silence(2)
     r.ros.spin_until(lambda: 2 in r.node.bus.stale(), what='drive 2 stale')
     res = r.call('enable', True)
-    assert not res.success and 'motor_2 (node 2): no heartbeat' in res.message
+    assert not res.success and any(w in res.message for w in silence_of(2)), res.message
     assert not any(r.sim.motor(n).closed_loop for n in IDS)
 
 
