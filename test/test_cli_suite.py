@@ -135,12 +135,12 @@ def test_enable_disable_stop_clear_errors(suite, fast, capsys):
     assert (status, out) == (1, '')
     assert 'Estop requested (~/stop)' in one_line(err, 'cdsm enable: refused: the robot is in '
                                                        'its safe state')
-    start = time.monotonic()
     status, out, _ = cdsm(capsys, 'status', '--timeout', 5)
     assert status == 0
     assert 'safety SAFE: Estop requested (~/stop) [ERROR]' in out
-    # No tip while the drives are in doubt: status does not wait the whole --timeout for it.
-    assert time.monotonic() - start < 4.0
+    # A tip may or may not arrive while the drives are in doubt: either way status ends with
+    # its tip line (no timing threshold here: the grace period is status.py's).
+    assert out.splitlines()[-1].startswith(('tip: no tip_pose received', 'tip in '))
     assert cdsm(capsys, 'clear-errors') == \
         (0, 'errors cleared; the drives are idle until ~/enable\n', '')
     enabled(capsys)

@@ -24,12 +24,12 @@ import enum
 import logging
 import threading
 import time
-from typing import Callable, Deque, Dict, List, Optional, Tuple
+from typing import Callable, Deque, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from cdsm_ros.actuation.errors import ActuationError, LimitError, MotorBusError
-from cdsm_ros.actuation.motor_bus import MotorBus
+from cdsm_ros.actuation.motor_bus import MotorBus, MotorState
 from cdsm_ros.actuation.safety import DriveFault, FaultKind, judge, OnFault, summary
 from cdsm_ros.actuation.spool import SpoolMapping
 
@@ -239,9 +239,18 @@ class MotorController:
             return None               # healthy drives hold in closed loop, the others idle
         return False
 
-    def _judge(self, now: float, expect: object = ...) -> List[DriveFault]:
+    def doubts(self, states: Sequence[MotorState], now: float) -> List[DriveFault]:
+        """Return the doubts about ``states`` at ``now``, the state left unjudged.
+
+        What a reader of a snapshot (the node publishing it) needs: faults and silences,
+        with this controller's timeouts and the protocol's names.
+        """
+        return self._judge(now, expect=None, states=states)
+
+    def _judge(self, now: float, expect: object = ...,
+               states: Optional[Sequence[MotorState]] = None) -> List[DriveFault]:
         proto = self.bus.protocol
-        return judge(self.bus.states(), self._names, now=now,
+        return judge(self.bus.states() if states is None else states, self._names, now=now,
                      heartbeat_timeout=self.bus.heartbeat_timeout,
                      encoder_timeout=self.bus.feedback_timeout,
                      expect_closed_loop=self._expected(now) if expect is ... else expect,
@@ -280,12 +289,6 @@ class MotorController:
     def _notify(self, status: Optional[ControllerStatus]) -> None:
         if status is not None and self._on_change is not None:
             self._on_change(status)
-
-    def make_safe(self, reason: str) -> None:
-        """Put the robot in its safe state now (e.g. a supervisor's decision)."""
-        with self._lock:
-            status = self._go_safe(reason, [])
-        self._notify(status)
 
     # --- commands ----------------------------------------------------------------------------
 

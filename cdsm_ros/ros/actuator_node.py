@@ -50,7 +50,7 @@ from cdsm_ros import topics
 from cdsm_ros.actuation.config import ActuationConfig, SPEC as ACTUATION_SPEC
 from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
-from cdsm_ros.actuation.safety import DriveFault, FaultKind, judge
+from cdsm_ros.actuation.safety import DriveFault, FaultKind
 from cdsm_ros.ros.node_support import actuation_parameter_docs, declare, forward_logging
 from cdsm_ros.ros.node_support import ParameterDoc, spin_node
 from cdsm_ros.ros.parameters import declare_actuation_parameters
@@ -184,13 +184,6 @@ class ActuatorNode(Node):
         # state itself): wake the diagnostics.
         self._state_changed.set()
 
-    def _judge(self, states, now: float) -> List[DriveFault]:
-        proto = self.bus.protocol
-        return judge(states, self.motor_names, now=now,
-                     heartbeat_timeout=self.bus.heartbeat_timeout,
-                     encoder_timeout=self.bus.feedback_timeout, expect_closed_loop=None,
-                     describe_error=proto.describe_error, describe_state=proto.describe_state)
-
     # --- commands --------------------------------------------------------------------------
 
     def _refuse(self, topic: str, reason: str) -> None:
@@ -227,7 +220,7 @@ class ActuatorNode(Node):
     def _snapshot(self) -> Tuple[list, float, List[DriveFault]]:
         now = self.bus.clock()
         states = self.bus.states()
-        return states, now, self._judge(states, now)
+        return states, now, self.controller.doubts(states, now)
 
     def _publish_states(self) -> None:
         states, now, faults = self._snapshot()
