@@ -86,6 +86,8 @@ MOVE_TOPICS = {
 #: A /diagnostics message received this long after a command tells whether the actuator
 #: accepted it [s] (delivery and the actuator's command callback take far less).
 ACCEPT_MARGIN = 0.1
+#: Longest wait [s] for the /rosout line that names why a counted refusal happened.
+REASON_WAIT = 0.5
 #: Log stamps (the actuator's clock) may lag this client's clock by this much [s].
 CLOCK_SLACK = 0.05
 #: How long ``status`` waits for the tip once the actuator's diagnostics are in [s].
@@ -654,6 +656,7 @@ class SuiteClient:
                                   time.monotonic() - sent)
 
             reached_at: List[float] = []
+            counted: List[float] = []
 
             def verdict() -> Optional[MoveResult]:
                 if refusals:
@@ -663,6 +666,11 @@ class SuiteClient:
                     if d.bus is not None and refused_before is not None and \
                             d.bus.refused_commands is not None and \
                             d.bus.refused_commands > refused_before:
+                        # The count can arrive before the /rosout line with the reason:
+                        # give that line a moment before settling for the count alone.
+                        counted.append(time.monotonic())
+                        if time.monotonic() - counted[0] < REASON_WAIT:
+                            return None
                         return result('refused', f'the actuator refused the command '
                                       f'(refused_commands {refused_before} -> '
                                       f'{d.bus.refused_commands}; see its log for why)')
