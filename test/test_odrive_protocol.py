@@ -202,3 +202,42 @@ def test_random_frames_never_crash_the_decoder(arb_id, data, extended, remote):
             fn(msg)
         except ProtocolError:
             pass
+
+
+# One strategy per frame: each frame gets its own round trip (the mixed one above may draw a
+# frame rarely), and a frame added to the codec without one fails the coverage test.
+ff_turns = st.floats(-32.0 * TURN, 32.0 * TURN)
+FRAME_STRATEGIES = {
+    Heartbeat: st.builds(Heartbeat, u32, u8, u8, st.booleans()),
+    Estop: st.builds(Estop),
+    GetError: st.builds(GetError, u32, u32),
+    SetAxisState: st.builds(SetAxisState, u32),
+    EncoderEstimates: st.builds(EncoderEstimates, f32, f32),
+    SetControllerMode: st.builds(SetControllerMode, u32, u32),
+    SetInputPos: st.builds(SetInputPos, f32, ff_turns, st.floats(-32.0, 32.0)),
+    SetInputVel: st.builds(SetInputVel, f32, f32),
+    SetLimits: st.builds(SetLimits, f32, f32),
+    ClearErrors: st.builds(ClearErrors, st.booleans()),
+}
+
+
+def test_every_frame_has_a_round_trip_strategy():
+    assert set(FRAME_STRATEGIES) == set(odrive._CMD_OF)
+
+
+@pytest.mark.parametrize('cls', FRAME_STRATEGIES, ids=lambda cls: cls.__name__)
+@settings(max_examples=100, deadline=None)
+@given(data=st.data(), node=st.integers(0, 63))
+def test_round_trip_per_frame(cls, data, node):
+    frame = data.draw(FRAME_STRATEGIES[cls])
+    msg = encode(node, frame)
+    assert msg.dlc == odrive._LAYOUT[odrive._CMD_OF[cls]].dlc
+    got_node, got = decode(msg)
+    assert got_node == node and type(got) is cls
+    if cls is SetInputPos:
+        assert got.position == pytest.approx(frame.position, rel=1e-6, abs=1e-6)
+        assert abs(got.velocity_ff - frame.velocity_ff) <= 0.0005 * TURN + 1e-9
+        assert abs(got.torque_ff - frame.torque_ff) <= 0.0005 + 1e-9
+    else:
+        assert close(got, frame), (got, frame)
+    assert bytes(encode(node, got).data) == bytes(msg.data)

@@ -8,11 +8,13 @@ them and ``can.Message``. Decoding never raises anything but :class:`ProtocolErr
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 import enum
 import math
 import struct
-from typing import Dict, List, Optional, Sequence, Tuple, Type, Union
+from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple, TypeVar, \
+    Union
 
 import can
 
@@ -110,130 +112,9 @@ class ODriveError(enum.IntFlag):
 
 
 # --- frames ------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Heartbeat:
-    """0x01, drive -> host, cyclic."""
-
-    axis_error: int = 0
-    axis_state: int = AxisState.IDLE
-    procedure_result: int = 0
-    trajectory_done: bool = False
-
-
-@dataclass(frozen=True)
-class Estop:
-    """0x02, host -> drive, DLC 0: disarm and latch ``ESTOP_REQUESTED``."""
-
-
-@dataclass(frozen=True)
-class GetError:
-    """0x03, drive -> host (answer to an RTR request)."""
-
-    active_errors: int = 0
-    disarm_reason: int = 0
-
-
-@dataclass(frozen=True)
-class SetAxisState:
-    """0x07, host -> drive."""
-
-    state: int = AxisState.IDLE
-
-
-@dataclass(frozen=True)
-class EncoderEstimates:
-    """0x09, drive -> host, cyclic: position [rad], velocity [rad/s]."""
-
-    position: float = 0.0
-    velocity: float = 0.0
-
-
-@dataclass(frozen=True)
-class SetControllerMode:
-    """0x0B, host -> drive."""
-
-    control_mode: int = ControlMode.POSITION_CONTROL
-    input_mode: int = InputMode.PASSTHROUGH
-
-
-@dataclass(frozen=True)
-class SetInputPos:
-    """0x0C, host -> drive: position [rad], velocity_ff [rad/s], torque_ff [Nm].
-
-    The feed-forwards travel as int16 in units of 0.001 turns/s and 0.001 Nm and saturate at
-    +-32.767 (turns/s, Nm).
-    """
-
-    position: float = 0.0
-    velocity_ff: float = 0.0
-    torque_ff: float = 0.0
-
-
-@dataclass(frozen=True)
-class SetInputVel:
-    """0x0D, host -> drive: velocity [rad/s], torque_ff [Nm]."""
-
-    velocity: float = 0.0
-    torque_ff: float = 0.0
-
-
-@dataclass(frozen=True)
-class SetLimits:
-    """0x0F, host -> drive: velocity_limit [rad/s], current_limit [A]."""
-
-    velocity_limit: float = 0.0
-    current_limit: float = 0.0
-
-
-@dataclass(frozen=True)
-class ClearErrors:
-    """0x18, host -> drive, DLC 1."""
-
-    identify: bool = False
-
-
-@dataclass(frozen=True)
-class Request:
-    """An RTR frame: the host asks the drive for the ``Get_*`` frame ``cmd``."""
-
-    cmd: int
-
-
-Frame = Union[Heartbeat, Estop, GetError, SetAxisState, EncoderEstimates, SetControllerMode,
-              SetInputPos, SetInputVel, SetLimits, ClearErrors, Request]
-
-# cmd -> (frame class, struct layout, DLC). DLC is what we send and the minimum accepted.
-_LAYOUT: Dict[int, Tuple[Type, str, int]] = {
-    Cmd.HEARTBEAT: (Heartbeat, '<IBBB', 8),
-    Cmd.ESTOP: (Estop, '<', 0),
-    Cmd.GET_ERROR: (GetError, '<II', 8),
-    Cmd.SET_AXIS_STATE: (SetAxisState, '<I', 4),
-    Cmd.GET_ENCODER_ESTIMATES: (EncoderEstimates, '<ff', 8),
-    Cmd.SET_CONTROLLER_MODE: (SetControllerMode, '<II', 8),
-    Cmd.SET_INPUT_POS: (SetInputPos, '<fhh', 8),
-    Cmd.SET_INPUT_VEL: (SetInputVel, '<ff', 8),
-    Cmd.SET_LIMITS: (SetLimits, '<ff', 8),
-    Cmd.CLEAR_ERRORS: (ClearErrors, '<B', 1),
-}
-_CMD_OF = {cls: cmd for cmd, (cls, _, _) in _LAYOUT.items()}
-# Frames a drive sends; the rest are commands from a host.
-DRIVE_TO_HOST = frozenset({Cmd.HEARTBEAT, Cmd.GET_ERROR, Cmd.GET_ENCODER_ESTIMATES})
-
-
-def arbitration_id(node_id: int, cmd: int) -> int:
-    """11-bit id ``node_id << 5 | cmd`` (node 0..63, cmd 0..31)."""
-    if not 0 <= int(node_id) <= MAX_NODE_ID:
-        raise ProtocolError(f'node id must be in 0..{MAX_NODE_ID}, got {node_id}')
-    if not 0 <= int(cmd) <= 0x1F:
-        raise ProtocolError(f'command id must be in 0..31, got {cmd}')
-    return int(node_id) << 5 | int(cmd)
-
-
-def split_id(arbitration_id: int) -> Tuple[int, int]:
-    """(node_id, cmd_id) of an 11-bit id."""
-    return (arbitration_id >> 5) & MAX_NODE_ID, arbitration_id & 0x1F
+# Each frame is declared once: its dataclass fields in payload order, each field with the wire
+# format it travels in (`_on_wire`), and `_frame` with its command id and DLC. The struct
+# layout, encode and decode are derived from that declaration.
 
 
 def _turns(rad: float) -> float:
@@ -246,7 +127,7 @@ def _rad(turns: float) -> float:
 
 def _ff(value: float, what: str) -> int:
     if not math.isfinite(value):
-        raise ProtocolError(f'Set_Input_Pos {what} must be finite, got {value!r}')
+        raise ProtocolError(f'{what} must be finite, got {value!r}')
     return max(-_FF_MAX, min(_FF_MAX, round(value * _FF_SCALE)))
 
 
@@ -270,34 +151,179 @@ def _u8(value: int, what: str) -> int:
     return int(value)
 
 
-def _fields(frame: Frame) -> Tuple:
-    if isinstance(frame, Heartbeat):
-        return (_u32(frame.axis_error, 'axis_error'), _u8(frame.axis_state, 'axis_state'),
-                _u8(frame.procedure_result, 'procedure_result'), int(bool(frame.trajectory_done)))
-    if isinstance(frame, Estop):
-        return ()
-    if isinstance(frame, GetError):
-        return (_u32(frame.active_errors, 'active_errors'),
-                _u32(frame.disarm_reason, 'disarm_reason'))
-    if isinstance(frame, SetAxisState):
-        return (_u32(frame.state, 'state'),)
-    if isinstance(frame, EncoderEstimates):
-        return (_f32(_turns(frame.position), 'position'),
-                _f32(_turns(frame.velocity), 'velocity'))
-    if isinstance(frame, SetControllerMode):
-        return (_u32(frame.control_mode, 'control_mode'), _u32(frame.input_mode, 'input_mode'))
-    if isinstance(frame, SetInputPos):
-        return (_f32(_turns(frame.position), 'Set_Input_Pos position'),
-                _ff(_turns(frame.velocity_ff), 'velocity_ff'), _ff(frame.torque_ff, 'torque_ff'))
-    if isinstance(frame, SetInputVel):
-        return (_f32(_turns(frame.velocity), 'Set_Input_Vel velocity'),
-                _f32(frame.torque_ff, 'Set_Input_Vel torque_ff'))
-    if isinstance(frame, SetLimits):
-        return (_f32(_turns(frame.velocity_limit), 'velocity_limit'),
-                _f32(frame.current_limit, 'current_limit'))
-    if isinstance(frame, ClearErrors):
-        return (int(bool(frame.identify)),)
-    raise ProtocolError(f'not an ODrive CANSimple frame: {frame!r}')
+@dataclass(frozen=True)
+class _Wire:
+    """How one field travels: struct code, SI value -> checked wire value, wire value -> SI.
+
+    ``pack(value, what)`` raises :class:`ProtocolError` naming ``what`` for a value the field
+    cannot carry.
+    """
+
+    code: str
+    pack: Callable[[Any, str], Union[int, float]]
+    unpack: Callable[[Any], Any]
+
+
+U32 = _Wire('I', _u32, int)
+U8 = _Wire('B', _u8, int)
+FLAG = _Wire('B', lambda value, what: int(bool(value)), lambda raw: bool(raw & 1))  # bit 0
+F32 = _Wire('f', _f32, float)
+F32_TURNS = _Wire('f', lambda rad, what: _f32(_turns(rad), what), _rad)  # rad <-> turns
+I16_MILLI = _Wire('h', _ff, lambda raw: raw / _FF_SCALE)  # units of 0.001, saturating
+I16_MILLI_TURNS = _Wire('h', lambda rad, what: _ff(_turns(rad), what),
+                        lambda raw: _rad(raw / _FF_SCALE))
+
+
+def _on_wire(wire: _Wire, default: Any) -> Any:
+    """Declare a frame field: its default, and its wire format (payload order = field order)."""
+    return field(default=default, metadata={'wire': wire})
+
+
+class _Layout(NamedTuple):
+    """A frame's payload, derived from its dataclass by :func:`_frame`."""
+
+    cls: type
+    fmt: str                                # struct format, little-endian
+    dlc: int                                # what we send and the minimum accepted
+    name: str                               # CANSimple name, for error messages
+    fields: Tuple[Tuple[str, _Wire], ...]   # (field name, wire format) in payload order
+
+
+_LAYOUT: Dict[int, _Layout] = {}
+_CMD_OF: Dict[type, int] = {}
+_T = TypeVar('_T', bound=type)
+
+
+def _frame(cmd: Cmd, name: str, dlc: int) -> Callable[[_T], _T]:
+    """Register a frame dataclass as the payload of ``cmd``."""
+    def register(cls: _T) -> _T:
+        wires = tuple((f.name, f.metadata['wire']) for f in dataclasses.fields(cls))
+        fmt = '<' + ''.join(wire.code for _, wire in wires)
+        if struct.calcsize(fmt) > dlc or cmd in _LAYOUT:
+            raise AssertionError(f'bad frame declaration {cls.__name__}')
+        _LAYOUT[cmd] = _Layout(cls, fmt, dlc, name, wires)
+        _CMD_OF[cls] = cmd
+        return cls
+    return register
+
+
+@_frame(Cmd.HEARTBEAT, 'Heartbeat', dlc=8)
+@dataclass(frozen=True)
+class Heartbeat:
+    """0x01, drive -> host, cyclic."""
+
+    axis_error: int = _on_wire(U32, 0)
+    axis_state: int = _on_wire(U8, AxisState.IDLE)
+    procedure_result: int = _on_wire(U8, 0)
+    trajectory_done: bool = _on_wire(FLAG, False)
+
+
+@_frame(Cmd.ESTOP, 'Estop', dlc=0)
+@dataclass(frozen=True)
+class Estop:
+    """0x02, host -> drive, DLC 0: disarm and latch ``ESTOP_REQUESTED``."""
+
+
+@_frame(Cmd.GET_ERROR, 'Get_Error', dlc=8)
+@dataclass(frozen=True)
+class GetError:
+    """0x03, drive -> host (answer to an RTR request)."""
+
+    active_errors: int = _on_wire(U32, 0)
+    disarm_reason: int = _on_wire(U32, 0)
+
+
+@_frame(Cmd.SET_AXIS_STATE, 'Set_Axis_State', dlc=4)
+@dataclass(frozen=True)
+class SetAxisState:
+    """0x07, host -> drive."""
+
+    state: int = _on_wire(U32, AxisState.IDLE)
+
+
+@_frame(Cmd.GET_ENCODER_ESTIMATES, 'Get_Encoder_Estimates', dlc=8)
+@dataclass(frozen=True)
+class EncoderEstimates:
+    """0x09, drive -> host, cyclic: position [rad], velocity [rad/s]."""
+
+    position: float = _on_wire(F32_TURNS, 0.0)
+    velocity: float = _on_wire(F32_TURNS, 0.0)
+
+
+@_frame(Cmd.SET_CONTROLLER_MODE, 'Set_Controller_Mode', dlc=8)
+@dataclass(frozen=True)
+class SetControllerMode:
+    """0x0B, host -> drive."""
+
+    control_mode: int = _on_wire(U32, ControlMode.POSITION_CONTROL)
+    input_mode: int = _on_wire(U32, InputMode.PASSTHROUGH)
+
+
+@_frame(Cmd.SET_INPUT_POS, 'Set_Input_Pos', dlc=8)
+@dataclass(frozen=True)
+class SetInputPos:
+    """0x0C, host -> drive: position [rad], velocity_ff [rad/s], torque_ff [Nm].
+
+    The feed-forwards travel as int16 in units of 0.001 turns/s and 0.001 Nm and saturate at
+    +-32.767 (turns/s, Nm).
+    """
+
+    position: float = _on_wire(F32_TURNS, 0.0)
+    velocity_ff: float = _on_wire(I16_MILLI_TURNS, 0.0)
+    torque_ff: float = _on_wire(I16_MILLI, 0.0)
+
+
+@_frame(Cmd.SET_INPUT_VEL, 'Set_Input_Vel', dlc=8)
+@dataclass(frozen=True)
+class SetInputVel:
+    """0x0D, host -> drive: velocity [rad/s], torque_ff [Nm]."""
+
+    velocity: float = _on_wire(F32_TURNS, 0.0)
+    torque_ff: float = _on_wire(F32, 0.0)
+
+
+@_frame(Cmd.SET_LIMITS, 'Set_Limits', dlc=8)
+@dataclass(frozen=True)
+class SetLimits:
+    """0x0F, host -> drive: velocity_limit [rad/s], current_limit [A]."""
+
+    velocity_limit: float = _on_wire(F32_TURNS, 0.0)
+    current_limit: float = _on_wire(F32, 0.0)
+
+
+@_frame(Cmd.CLEAR_ERRORS, 'Clear_Errors', dlc=1)
+@dataclass(frozen=True)
+class ClearErrors:
+    """0x18, host -> drive, DLC 1."""
+
+    identify: bool = _on_wire(FLAG, False)
+
+
+@dataclass(frozen=True)
+class Request:
+    """An RTR frame: the host asks the drive for the ``Get_*`` frame ``cmd``."""
+
+    cmd: int
+
+
+Frame = Union[Heartbeat, Estop, GetError, SetAxisState, EncoderEstimates, SetControllerMode,
+              SetInputPos, SetInputVel, SetLimits, ClearErrors, Request]
+# Frames a drive sends; the rest are commands from a host.
+DRIVE_TO_HOST = frozenset({Cmd.HEARTBEAT, Cmd.GET_ERROR, Cmd.GET_ENCODER_ESTIMATES})
+
+
+def arbitration_id(node_id: int, cmd: int) -> int:
+    """11-bit id ``node_id << 5 | cmd`` (node 0..63, cmd 0..31)."""
+    if not 0 <= int(node_id) <= MAX_NODE_ID:
+        raise ProtocolError(f'node id must be in 0..{MAX_NODE_ID}, got {node_id}')
+    if not 0 <= int(cmd) <= 0x1F:
+        raise ProtocolError(f'command id must be in 0..31, got {cmd}')
+    return int(node_id) << 5 | int(cmd)
+
+
+def split_id(arbitration_id: int) -> Tuple[int, int]:
+    """(node_id, cmd_id) of an 11-bit id."""
+    return (arbitration_id >> 5) & MAX_NODE_ID, arbitration_id & 0x1F
 
 
 def encode(node_id: int, frame: Frame) -> can.Message:
@@ -320,14 +346,16 @@ def encode(node_id: int, frame: Frame) -> can.Message:
             raise ProtocolError(f'unknown command id 0x{frame.cmd:02X} for an RTR request')
         return can.Message(arbitration_id=arbitration_id(node_id, frame.cmd),
                            is_extended_id=False, is_remote_frame=True,
-                           dlc=_LAYOUT[frame.cmd][2])
+                           dlc=_LAYOUT[frame.cmd].dlc)
     cmd = _CMD_OF.get(type(frame))
     if cmd is None:
         raise ProtocolError(f'not an ODrive CANSimple frame: {frame!r}')
-    _, layout, dlc = _LAYOUT[cmd]
-    data = struct.pack(layout, *_fields(frame)).ljust(dlc, b'\x00')
+    layout = _LAYOUT[cmd]
+    values = [wire.pack(getattr(frame, name), f'{layout.name} {name}')
+              for name, wire in layout.fields]
+    data = struct.pack(layout.fmt, *values).ljust(layout.dlc, b'\x00')
     return can.Message(arbitration_id=arbitration_id(node_id, cmd), is_extended_id=False,
-                       data=data, dlc=dlc)
+                       data=data, dlc=layout.dlc)
 
 
 def decode(msg: can.Message) -> Tuple[int, Frame]:
@@ -347,41 +375,20 @@ def decode(msg: can.Message) -> Tuple[int, Frame]:
     if msg.is_error_frame:
         raise ProtocolError('error frame')
     node_id, cmd = split_id(msg.arbitration_id)
-    entry = _LAYOUT.get(cmd)
-    if entry is None:
+    layout = _LAYOUT.get(cmd)
+    if layout is None:
         raise ProtocolError(
             f'unknown command id 0x{cmd:02X} (id 0x{msg.arbitration_id:03X}, node {node_id})')
-    cls, layout, dlc = entry
     if msg.is_remote_frame:
         return node_id, Request(cmd=Cmd(cmd))
     data = bytes(msg.data)
-    size = struct.calcsize(layout)
-    if len(data) < size:  # longer is accepted: some tools pad every frame to 8 bytes
+    if len(data) < struct.calcsize(layout.fmt):  # longer is accepted: some tools pad to 8
         raise ProtocolError(
-            f'{cls.__name__} (id 0x{msg.arbitration_id:03X}, node {node_id}) needs DLC '
-            f'{dlc}, got {len(data)}')
-    values = struct.unpack_from(layout, data)
-    if cls is Heartbeat:
-        frame = Heartbeat(axis_error=values[0], axis_state=values[1],
-                          procedure_result=values[2], trajectory_done=bool(values[3] & 1))
-    elif cls is Estop:
-        frame = Estop()
-    elif cls is GetError:
-        frame = GetError(*values)
-    elif cls is SetAxisState:
-        frame = SetAxisState(values[0])
-    elif cls is EncoderEstimates:
-        frame = EncoderEstimates(_rad(values[0]), _rad(values[1]))
-    elif cls is SetControllerMode:
-        frame = SetControllerMode(*values)
-    elif cls is SetInputPos:
-        frame = SetInputPos(_rad(values[0]), _rad(values[1] / _FF_SCALE), values[2] / _FF_SCALE)
-    elif cls is SetInputVel:
-        frame = SetInputVel(_rad(values[0]), values[1])
-    elif cls is SetLimits:
-        frame = SetLimits(_rad(values[0]), values[1])
-    else:
-        frame = ClearErrors(bool(values[0] & 1))
+            f'{layout.cls.__name__} (id 0x{msg.arbitration_id:03X}, node {node_id}) needs DLC '
+            f'{layout.dlc}, got {len(data)}')
+    values = struct.unpack_from(layout.fmt, data)
+    frame: Frame = layout.cls(*(wire.unpack(raw)
+                                for (_, wire), raw in zip(layout.fields, values)))
     return node_id, frame
 
 
