@@ -9,7 +9,8 @@ MotorBus, MotorState, BusStats
 MotorSimulator
     Simulated ODrive CANSimple drives on the same bus.
 ActuationConfig, ActuationStack
-    The whole stack from a dict of parameters (the ``actuation:`` block).
+    The whole stack from a dict of parameters (the ``actuation:`` block); the stack opens
+    and enables in explicit steps (``open()``, ``enable()``, ``disable()``, ``close()``).
 check_bus_load, estimate_load, frame_bits
     CAN bus load budget.
 get_protocol
@@ -17,13 +18,14 @@ get_protocol
 """
 
 from cdsm_ros.actuation.bus_load import BusLoad, check_bus_load, estimate_load, frame_bits
-from cdsm_ros.actuation.config import ActuationConfig, ActuationStack, DEFAULTS
+from cdsm_ros.actuation.config import ActuationConfig, DEFAULTS
 from cdsm_ros.actuation.errors import (ActuationError, BusLoadError, ConfigError, LimitError,
                                        MotorBusError, ProtocolError)
 from cdsm_ros.actuation.motor_bus import BusStats, MotorBus, MotorState
 from cdsm_ros.actuation.protocols import Feedback, get_protocol, MotorProtocol
 from cdsm_ros.actuation.sim import MotorSimulator
 from cdsm_ros.actuation.spool import SpoolMapping
+from cdsm_ros.actuation.stack import ActuationStack
 
 __all__ = [
     'ActuationConfig', 'ActuationError', 'ActuationStack', 'BusLoad', 'BusLoadError',

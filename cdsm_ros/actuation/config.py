@@ -2,8 +2,9 @@
 
 :class:`ActuationConfig` holds the ``actuation:`` block of ``config/cdsm.yaml`` (its defaults
 *are* that block: the node declares its ROS parameters from :data:`DEFAULTS`), validates it,
-and builds an :class:`ActuationStack` (simulator if requested, motor bus, spool mapping, bus
-load budget). ``cdsm run``, the bringup and the actuator node all go through here.
+and is what an :class:`~cdsm_ros.actuation.stack.ActuationStack` (simulator if requested,
+motor bus, spool mapping, bus load budget) is made from. ``cdsm run``, the bringup and the
+actuator node all go through here.
 """
 
 from __future__ import annotations
@@ -12,18 +13,19 @@ from dataclasses import dataclass, field, fields
 import logging
 import math
 from pathlib import Path
-from typing import Any, Callable, Dict, Mapping, Optional, Tuple, Union
+from typing import Any, Callable, Dict, Mapping, Optional, Tuple, TYPE_CHECKING, Union
 
 import can
 
 from cdsm_ros.actuation.bus_load import BusLoad, check_bus_load
-from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, MotorController
+from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus
 from cdsm_ros.actuation.errors import ConfigError
-from cdsm_ros.actuation.motor_bus import MotorBus
 from cdsm_ros.actuation.protocols import available_protocols
 from cdsm_ros.actuation.safety import OnFault
-from cdsm_ros.actuation.sim import MotorSimulator
 from cdsm_ros.actuation.spool import SpoolMapping
+
+if TYPE_CHECKING:
+    from cdsm_ros.actuation.stack import ActuationStack
 
 _log = logging.getLogger(__name__)
 
@@ -231,7 +233,12 @@ class ActuationConfig:
     def build(self, bus: Optional[can.BusABC] = None,
               on_change: Optional[Callable[[ControllerStatus], None]] = None
               ) -> 'ActuationStack':
-        """Open everything: bus load check, simulator (if ``simulate``), motor bus.
+        """Open the whole stack and, with ``enable_on_start``, enable it: the one-call form.
+
+        For scripts and tests; the actuator node takes the steps one by one
+        (:class:`~cdsm_ros.actuation.stack.ActuationStack`: ``open()`` on configure,
+        ``enable()`` on activate). A refused enable is logged, and the stack stays open with
+        the drives idle.
 
         Parameters
         ----------
@@ -244,77 +251,11 @@ class ActuationConfig:
         ------
         BusLoadError, ConfigError, MotorBusError
         """
-        return ActuationStack(self, bus=bus, on_change=on_change)
-
-
-class ActuationStack:
-    """Simulator (optional), motor bus, spool mapping and control loop of one configuration.
-
-    Use :meth:`ActuationConfig.build`. ``close()`` stops the control loop, makes the motors
-    idle, then stops the simulator; it is safe to call twice.
-
-    Parameters
-    ----------
-    config : ActuationConfig
-        The configuration.
-    bus : can.BusABC, optional
-        Use this bus for the motors instead of opening ``interface``/``channel``.
-    on_change : callable, optional
-        Passed to :class:`~cdsm_ros.actuation.controller.MotorController`.
-    """
-
-    def __init__(self, config: ActuationConfig, bus: Optional[can.BusABC] = None,
-                 on_change: Optional[Callable[[ControllerStatus], None]] = None):
-        self.config = config
-        self.load = config.bus_load()
-        self.simulator: Optional[MotorSimulator] = None
-        if config.simulate:
-            # Started first, so the drives listen before the host sends its first command.
-            self.simulator = MotorSimulator(
-                config.node_ids, channel=config.channel, interface=config.interface,
-                encoder_rate=config.encoder_rate, heartbeat_rate=config.heartbeat_rate,
-                velocity_limit=config.velocity_limit or 20.0, accel_limit=config.accel_limit,
-                tick=min(0.005, 0.5 / max(config.encoder_rate, config.heartbeat_rate)))
-        try:
-            kwargs = {'receive_own_messages': False} if config.interface == 'virtual' else {}
-            self.bus = MotorBus(
-                config.node_ids, bus=bus, interface=config.interface, channel=config.channel,
-                bitrate=config.bitrate if config.interface != 'virtual' else None,
-                protocol=config.protocol, feedback_timeout=config.feedback_timeout,
-                heartbeat_timeout=config.heartbeat_timeout,
-                send_timeout=config.send_timeout, bus_kwargs=kwargs)
-        except Exception:
-            if self.simulator is not None:
-                self.simulator.close()
-            raise
-        self.controller = MotorController(
-            self.bus, config.spool, rate=config.control_rate,
-            on_fault=OnFault.parse(config.on_fault), velocity_limit=config.velocity_limit,
-            current_limit=config.current_limit, on_change=on_change)
-        self.controller.start()
-        _log.info('actuation: %d motors, bus load %s', config.n_motors, self.load.summary())
-        if config.enable_on_start:
+        from cdsm_ros.actuation.stack import ActuationStack   # it imports this module
+        stack = ActuationStack(self, bus=bus, on_change=on_change).open()
+        if self.enable_on_start:
             try:
-                self.controller.enable()
+                stack.enable()
             except CommandRefused as exc:
                 _log.error('actuation.enable_on_start: %s', exc)
-
-    @property
-    def spool(self) -> SpoolMapping:
-        """The active spool mapping (``~/zero`` replaces it)."""
-        return self.controller.spool
-
-    def close(self) -> None:
-        """Control loop stopped, motors idle, receive thread stopped, simulator stopped."""
-        try:
-            self.controller.close()
-            self.bus.close()
-        finally:
-            if self.simulator is not None:
-                self.simulator.close()
-
-    def __enter__(self) -> 'ActuationStack':
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        self.close()
+        return stack
