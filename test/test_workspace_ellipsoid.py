@@ -106,14 +106,16 @@ def test_json_has_both_ellipsoids_with_definitions(default_workspace):
 
 
 def test_the_plot_draws_both(default_workspace, tmp_path, monkeypatch):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from cdsm_ros.workspace_plot import plot_workspace
+    from cdsm_ros.report import plots
     labels = []
-    monkeypatch.setattr(plt, 'close', lambda fig: labels.extend(
-        t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()))
-    path = plot_workspace(default_workspace, tmp_path / 'ws.png')
+    save = plots._save
+
+    def keep(fig, path):
+        labels.extend(t.get_text() for ax in fig.axes if ax.get_legend()
+                      for t in ax.get_legend().get_texts())
+        return save(fig, path)
+    monkeypatch.setattr(plots, '_save', keep)
+    path = plots.plot_workspace(default_workspace, tmp_path / 'ws.png')
     assert path.stat().st_size > 0
     assert any(t.startswith('MVEE') for t in labels)
     assert any(t.startswith('axis-aligned ellipsoid') for t in labels)

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
     result = compute_from_params(params, progress=progress)
     if args.plot:
-        from cdsm_ros.workspace_plot import plot_workspace
+        from cdsm_ros.report.plots import plot_workspace
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)   # --plot out/ws.png
         plot_workspace(result, args.plot)
         result.stats['plot'] = str(args.plot)
