@@ -1,6 +1,9 @@
 """Recording real published messages into rosbag2 bags, read back by independent readers."""
 
+import ast
 import os
+from pathlib import Path
+import re
 import shutil
 
 from geometry_msgs.msg import PoseStamped
@@ -15,8 +18,9 @@ from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 import yaml
 
-from cdsm_ros.recording import BagWriter, make_qos, recover_bag
+from cdsm_ros.recording import BagWriter, make_qos, recover_bag, rosbags_internals
 from cdsm_ros.recording.recover import recover
+from cdsm_ros.recording.rosbags_internals import check_version, RosbagsVersionError
 from cdsm_ros.ros.recorder import Recorder
 
 N = 15
@@ -274,3 +278,44 @@ def test_mcap_cut_inside_the_message_index_keeps_the_chunk(tmp_path):
     (crashed / 'crashed_0.mcap').write_bytes(data[:len(data) - 20])
     result = recover(crashed)
     assert result.counts == {'/cable_lengths': 10}
+
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize('version', ['0.11.9', '0.11.12', '0.11.10.post1'])
+def test_supported_rosbags_releases_pass_the_check(version):
+    assert check_version(version) == version
+
+
+@pytest.mark.parametrize('version', ['0.11.8', '0.12.0', '0.10.4', '1.0', 'unknown'])
+def test_other_rosbags_releases_are_refused_naming_the_supported_ones(version):
+    with pytest.raises(RosbagsVersionError,
+                       match=rf'rosbags {re.escape(version)} is not supported: .*'
+                             rf'{re.escape(rosbags_internals.SUPPORTED)}'):
+        check_version(version)
+
+
+def test_installed_and_pinned_rosbags_are_supported():
+    assert check_version() == rosbags_internals.installed_version()
+    pins = re.findall(r'^rosbags==(\S+)', (ROOT / 'requirements.txt').read_text(), re.M)
+    assert len(pins) == 1 and check_version(pins[0]) == pins[0]
+
+
+# rosbags' public API as its documentation shows it; anything deeper is an internal.
+ROSBAGS_PUBLIC = {'rosbags.highlevel', 'rosbags.interfaces', 'rosbags.rosbag2',
+                  'rosbags.typesys', 'rosbags.typesys.store'}
+
+
+def test_rosbags_internals_are_used_in_one_module_only():
+    found = {}
+    for path in sorted((ROOT / 'cdsm_ros').rglob('*.py')):
+        if path.name == 'rosbags_internals.py':
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            names = ([node.module or ''] if isinstance(node, ast.ImportFrom)
+                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            bad = [n for n in names if n.startswith('rosbags.') and n not in ROSBAGS_PUBLIC]
+            if bad:
+                found.setdefault(str(path.relative_to(ROOT)), []).extend(bad)
+    assert found == {}

@@ -17,37 +17,37 @@
 - message definitions come from rosbags' typestore for ROS 2 Jazzy (every standard message),
   or are given (a recovered bag keeps the definitions of its source).
 
-Every use of rosbags' private writer internals (rosbags 0.11) is in :class:`_RosbagsStorage`.
+Every use of rosbags' private internals is in :mod:`cdsm_ros.recording.rosbags_internals`,
+which refuses a rosbags release it does not know (:class:`BagWriter` checks on creation).
 """
 
 from __future__ import annotations
 
-from io import BytesIO
 import logging
-import os
 from pathlib import Path
-import sqlite3
-from typing import Dict, Optional, Sequence, Union
+from typing import Dict, Optional, Sequence, TYPE_CHECKING, Union
 
 from rosbags.interfaces import Connection, Qos, QosDurability, QosHistory, QosLiveliness
 from rosbags.interfaces import QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.errors import WriterError
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import get_typestore, Stores
+
+from cdsm_ros.recording.rosbags_internals import check_version, fix_distro, RosbagsStorage
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 _log = logging.getLogger(__name__)
 
 #: rosbag2 metadata version of ROS 2 Jazzy.
 VERSION = 9
-#: What rosbag2 writes as ``ros_distro`` (rosbags writes ``rosbags``).
-ROS_DISTRO = 'jazzy'
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 EXTENSIONS = {'mcap': '.mcap', 'sqlite3': '.db3'}
 
-_TYPESTORE = None
+_TYPESTORE: Optional[Typestore] = None
 
 
-def jazzy_typestore():
+def jazzy_typestore() -> Typestore:
     """Return rosbags' typestore of ROS 2 Jazzy (built once)."""
     global _TYPESTORE
     if _TYPESTORE is None:
@@ -90,6 +90,8 @@ class BagWriter:
     ------
     ValueError
         Unknown storage, or the directory exists already.
+    cdsm_ros.recording.rosbags_internals.RosbagsVersionError
+        The installed rosbags is not a supported release.
 
     Examples
     --------
@@ -101,6 +103,7 @@ class BagWriter:
     def __init__(self, path: Union[str, Path], storage: str = 'mcap'):
         if storage not in STORAGES:
             raise ValueError(f'storage {storage!r} is not one of {sorted(STORAGES)}')
+        check_version()     # before anything is created on disk
         self.path = Path(path)
         self.storage = storage
         if self.path.exists():
@@ -109,7 +112,7 @@ class BagWriter:
         self._writer = Writer(self.path, version=VERSION, storage_plugin=STORAGES[storage])
         self._connections: Dict[str, Connection] = {}
         self.counts: Dict[str, int] = {}
-        self._storage: Optional[_RosbagsStorage] = None
+        self._storage: Optional[RosbagsStorage] = None
         self._open = False
 
     @property
@@ -123,7 +126,7 @@ class BagWriter:
             self._writer.open()
         except WriterError as exc:
             raise ValueError(f'cannot create bag {self.path}: {exc}') from None
-        self._storage = _RosbagsStorage(self._writer, self.storage)
+        self._storage = RosbagsStorage(self._writer, self.storage)
         self._storage.rename(self.storage_file)
         self._open = True
         return self
@@ -195,7 +198,7 @@ class BagWriter:
         would have no message index); the records of topics without messages yet are
         written outside any chunk. sqlite3: the transaction is committed.
         """
-        if self._open:
+        if self._storage is not None and self._open:
             self._storage.flush()
 
     def close(self) -> Optional[Path]:
@@ -209,101 +212,11 @@ class BagWriter:
                   sum(self.counts.values()), len(self.counts))
         return self.path
 
-    @property
-    def is_open(self) -> bool:
-        """True between :meth:`open` and :meth:`close`."""
-        return self._open
-
-
-def _fix_distro(text: str) -> str:
-    return text.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
-
 
 def _set_ros_distro(metadata_yaml: Path) -> None:
     text = metadata_yaml.read_text(encoding='utf-8')
-    fixed = _fix_distro(text)
+    fixed = fix_distro(text)
     if fixed != text:
         tmp = metadata_yaml.with_suffix('.yaml.tmp')
         tmp.write_text(fixed, encoding='utf-8')
         tmp.replace(metadata_yaml)
-
-
-class _RosbagsStorage:
-    """Every use of the private internals of rosbags' storage writers (rosbags 0.11.x).
-
-    - the storage file is renamed right after creation;
-    - MCAP: :meth:`flush` closes the pending chunk only when it holds a message, and moves
-      the records of a message-less pending chunk (schemas, channels) into the data section
-      outside any chunk, also at close; channels get rosbag2's ``topic_type_hash`` metadata;
-    - both: the ``ros_distro`` stored inside the file is rosbag2's, not ``rosbags``.
-    """
-
-    def __init__(self, writer: Writer, kind: str):
-        self.kind = kind
-        self.storage = writer.storage
-        original_close = self.storage.close
-
-        def close(version: int, metadata: str) -> None:
-            if self.kind == 'mcap':
-                self._move_message_less_chunk()
-            original_close(version, _fix_distro(metadata))
-
-        self.storage.close = close
-        if kind == 'mcap':
-            self.storage.add_connection = self._add_mcap_connection
-        else:
-            self.storage.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
-
-    def rename(self, new: Path) -> None:
-        # rosbags names the file '<name>.<ext>'; ros2 bag reindex only finds
-        # '<name>_<N>.<ext>'. Renamed right after creation (nothing but the header written
-        # yet); the storage's path is what close() then writes into metadata.yaml.
-        storage = self.storage
-        old = Path(storage.path)
-        if self.kind == 'mcap':
-            os.rename(old, new)          # the open file handle follows the rename (POSIX)
-        else:
-            # sqlite keeps its journal next to the file name: reopen under the new name.
-            storage.conn.commit()
-            storage.conn.close()
-            os.rename(old, new)
-            # A URI, percent-encoded: a path with ?, # or % stays one path.
-            storage.conn = sqlite3.connect(Path(new).resolve().as_uri(), uri=True)
-            storage.cursor = storage.conn.cursor()
-        storage.path = new
-
-    def flush(self) -> None:
-        storage = self.storage
-        if self.kind != 'mcap':
-            storage.conn.commit()
-            return
-        if storage.chunk.msgs:
-            storage.close_chunk()
-        else:
-            self._move_message_less_chunk()
-        storage.bio.flush()
-        os.fsync(storage.bio.fileno())
-
-    def _move_message_less_chunk(self) -> None:
-        # Only schema and channel records are in a pending chunk without messages: they are
-        # valid records of the data section outside chunks.
-        chunk = self.storage.chunk
-        if chunk.bio.tell() and not chunk.msgs:
-            self.storage.bio.write(chunk.bio.getvalue())
-            chunk.bio.seek(0)
-            chunk.bio.truncate()
-
-    def _add_mcap_connection(self, connection, offered_qos_profiles: str) -> None:
-        # rosbags' McapWriter.add_connection, with rosbag2's second channel metadata key.
-        from rosbags.rosbag2.storage_mcap import Channel, write_channel, write_string
-        storage = self.storage
-        metadata = BytesIO()
-        for key, value in (('offered_qos_profiles', offered_qos_profiles),
-                           ('topic_type_hash', connection.digest or '')):
-            write_string(metadata, key)
-            write_string(metadata, value)
-        storage.channels.append(Channel(
-            connection.id, connection.msgtype, connection.topic,
-            connection.ext.serialization_format, metadata.getvalue()))
-        storage.channel_stats[connection.id] = 0
-        write_channel(storage.chunk.bio, storage.channels[-1], storage.schemas)

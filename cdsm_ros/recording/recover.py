@@ -21,9 +21,9 @@ from typing import Dict, Iterator, List, NamedTuple, Optional, Tuple, Union
 
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
-from rosbags.rosbag2.metadata import parse_qos
 
 from cdsm_ros.recording.bag_writer import BagWriter
+from cdsm_ros.recording.rosbags_internals import parse_qos
 
 _log = logging.getLogger(__name__)
 
