@@ -24,10 +24,6 @@ SUBCOMMANDS = [fk, workspace, run, trial, record, report, shapes]
 SUBCOMMANDS += [status, watch, move, actuator]
 
 
-class UsageError(ValueError):
-    """Bad input from the command line: reported on one line, exit status 2."""
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``cdsm`` with every subcommand."""
     parser = argparse.ArgumentParser(
@@ -50,7 +46,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             # No StopRequest of its own: Ctrl-C is a KeyboardInterrupt again (exit 130).
             release()
         return int(args.run(args) or 0)
-    except ValueError as exc:          # includes UsageError and ParamsFileError
+    except ValueError as exc:          # bad input (ParamsFileError too): one line, status 2
         print(f'cdsm {args.command}: error: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:         # the commands without a ROS shutdown to run

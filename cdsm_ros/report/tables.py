@@ -42,10 +42,6 @@ class Table:
     def __len__(self) -> int:
         return len(self.columns['bag_time_ns'])
 
-    def names_with(self, prefix: str) -> List[str]:
-        """Column suffixes after ``prefix`` (e.g. the joint names of ``'position.'``)."""
-        return [c[len(prefix):] for c in self.columns if c.startswith(prefix)]
-
     def matrix(self, prefix: str, names: List[str]) -> np.ndarray:
         """Stack ``prefix + name`` columns, shape (rows, len(names)); NaN where absent."""
         n = len(self)
