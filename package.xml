@@ -9,7 +9,7 @@
     statistics, trial scripting, bag recording and reports.
   </description>
   <maintainer email="maintainers@cdsm-ros.invalid">cdsm_ros maintainers</maintainer>
-  <license>Apache-2.0</license>
+  <license file="LICENSE">Apache-2.0</license>
 
   <buildtool_depend>ament_python</buildtool_depend>
 

@@ -15,7 +15,7 @@ setup(
     packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
-        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE, ['package.xml', 'LICENSE']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.dbc')),
         ('share/' + PACKAGE + '/config/trials', glob('config/trials/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
@@ -27,6 +27,7 @@ setup(
     maintainer_email='maintainers@cdsm-ros.invalid',
     description='ROS 2 node suite for cable-driven soft continuum manipulators.',
     license='Apache-2.0',
+    license_files=['LICENSE'],     # also in the wheel's dist-info
     python_requires='>=3.10',
     # cdsm_ros.entry: each one catches Ctrl-C and SIGTERM before the heavy imports.
     entry_points={

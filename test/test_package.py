@@ -86,3 +86,20 @@ def test_the_venv_share_directory_is_real_directories_of_links(tmp_path):
     assert not (share / 'launch').is_symlink() and not (share / 'config').is_symlink()
     walked = {f for _, _, files in os.walk(share) for f in files}
     assert {'cdsm.launch.py', 'cdsm.yaml', 'circle.yaml'} <= walked
+
+
+def test_the_license_is_apache_2_and_every_declaration_agrees():
+    text = (REPO / 'LICENSE').read_text()
+    assert text.split()[:4] == ['Apache', 'License', 'Version', '2.0,']
+    assert 'END OF TERMS AND CONDITIONS' in text
+    lic = ET.parse(REPO / 'package.xml').getroot().find('license')
+    assert (lic.text, lic.get('file')) == ('Apache-2.0', 'LICENSE')
+    setup = {k.arg: ast.literal_eval(k.value) for n in ast.walk(ast.parse(
+        (REPO / 'setup.py').read_text())) if isinstance(n, ast.Call)
+        for k in n.keywords if k.arg in ('license', 'license_files')}
+    assert setup == {'license': 'Apache-2.0', 'license_files': ['LICENSE']}
+    # Installed beside package.xml (share/cdsm_ros), where a ROS install looks for it.
+    share = [ast.literal_eval(n) for n in ast.walk(ast.parse((REPO / 'setup.py').read_text()))
+             if isinstance(n, ast.List) and any(isinstance(e, ast.Constant)
+                                                and e.value == 'package.xml' for e in n.elts)]
+    assert share == [['package.xml', 'LICENSE']]

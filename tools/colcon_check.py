@@ -53,6 +53,7 @@ def main() -> int:
         expected += [
             prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'cdsm_ros',
             prefix / 'share' / 'cdsm_ros' / 'package.xml',
+            prefix / 'share' / 'cdsm_ros' / 'LICENSE',
             prefix / 'share' / 'cdsm_ros' / 'config' / 'cdsm.yaml',
             prefix / 'share' / 'cdsm_ros' / 'config' / 'cdsm_hardware.yaml',
             prefix / 'share' / 'cdsm_ros' / 'launch' / 'cdsm.launch.py',

@@ -68,7 +68,8 @@ def main(argv: list[str]) -> int:
             f"if __name__ == '__main__':\n    sys.exit({func}())\n")
         wrapper.chmod(0o755)
     share = prefix / 'share' / PACKAGE
-    _link(SOURCE / 'package.xml', share / 'package.xml')
+    for name in ('package.xml', 'LICENSE'):
+        _link(SOURCE / name, share / name)
     for name in ('config', 'launch'):
         _mirror(SOURCE / name, share / name)
     marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
