@@ -11,7 +11,7 @@ reported too (``control_thread_windows``, from :meth:`MotorController.recent_per
 
 Windows of the same run: a short baseline (no computation, ``--baseline-seconds``); from a
 ``~/compute`` request with ``workspace.samples`` at its largest allowed value
-(:data:`cdsm_ros.workspace_setup.SAMPLES_MAX`) until its answer; then a second baseline as
+(:data:`cdsm_ros.workspace_box.SAMPLES_MAX`) until its answer; then a second baseline as
 long as the computation took (same number of periods, so its p99 and longest period compare
 fairly: on a shared machine the load of other jobs moves both). Reported for each: p50 and
 p99 of the period and the longest period, over the nominal ``1 / actuation.control_rate``,
@@ -45,7 +45,7 @@ from std_srvs.srv import Trigger
 from cdsm_ros.actuation.config import DEFAULTS
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
 from cdsm_ros.ros.node_support import NodeThreadsExecutor
-from cdsm_ros.workspace_setup import compute_from_params, SAMPLES_MAX
+from cdsm_ros.workspace_box import compute_from_params, SAMPLES_MAX
 
 GOAL_P99 = 1.5        # p99 of the period, in nominal periods
 GOAL_MAX = 2.0        # longest period, in nominal periods

@@ -49,8 +49,8 @@ from typing import Any, BinaryIO, Callable, Dict, List, Mapping, Optional, Union
 import numpy as np
 
 from cdsm_ros.kinematics.workspace import even_subset, WorkspaceResult
+from cdsm_ros.workspace_box import compute_from_params
 from cdsm_ros.workspace_markers import encode_marker_array, marker_specs
-from cdsm_ros.workspace_setup import compute_from_params
 
 #: The command that starts a worker process.
 WORKER_COMMAND = [sys.executable, '-m', 'cdsm_ros.workspace_worker']
@@ -251,7 +251,7 @@ class WorkspaceWorker:
     compute : callable
         ``compute(params, progress=...) -> WorkspaceResult``, run in the worker process; it
         must be picklable by reference (a module-level function). Default
-        :func:`cdsm_ros.workspace_setup.compute_from_params`.
+        :func:`cdsm_ros.workspace_box.compute_from_params`.
     """
 
     def __init__(self, compute: Callable[..., WorkspaceResult] = compute_from_params) -> None:

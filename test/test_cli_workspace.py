@@ -5,7 +5,7 @@ import json
 import pytest
 
 from cdsm_ros.cli import main
-from cdsm_ros.workspace_setup import compute_from_params
+from cdsm_ros.workspace_box import compute_from_params
 
 
 def test_json_matches_library_and_plot(capsys, tmp_path):

@@ -21,9 +21,9 @@ from cdsm_ros.kinematics.cables import CABLE_ANGLE_MAX, CABLE_LENGTH_MAX, CABLE_
 from cdsm_ros.kinematics.cables import CABLE_OFFSET_MIN, CableGeometry
 from cdsm_ros.kinematics.cables import configuration_from_lengths, geometry_from_params
 from cdsm_ros.kinematics.model import BACKBONE_SAMPLES_MAX, RobotModel
+from cdsm_ros.params import ROBOT
 from cdsm_ros.recording import BagWriter, make_qos
 from cdsm_ros.ros.kinematics_node import KinematicsNode
-from cdsm_ros.ros.parameters import ROBOT_DESCRIPTIONS
 
 PAPER_ANGLES = [math.pi / 2, 7 * math.pi / 6, 11 * math.pi / 6]
 
@@ -160,9 +160,11 @@ def test_backbone_samples_maximum_is_accepted():
 
 
 def test_ros_descriptors_carry_the_library_bounds():
-    assert ROBOT_DESCRIPTIONS['robot.cable_offset'][1:] == (CABLE_OFFSET_MIN, CABLE_OFFSET_MAX)
-    assert ROBOT_DESCRIPTIONS['robot.cable_angles'][1:] == (-CABLE_ANGLE_MAX, CABLE_ANGLE_MAX)
-    assert ROBOT_DESCRIPTIONS['robot.backbone_samples'][1:] == (1, BACKBONE_SAMPLES_MAX)
+    def bounds(name):
+        return ROBOT[name].minimum, ROBOT[name].maximum
+    assert bounds('robot.cable_offset') == (CABLE_OFFSET_MIN, CABLE_OFFSET_MAX)
+    assert bounds('robot.cable_angles') == (-CABLE_ANGLE_MAX, CABLE_ANGLE_MAX)
+    assert bounds('robot.backbone_samples') == (1, BACKBONE_SAMPLES_MAX)
 
 
 def test_kinematics_node_refuses_out_of_range_geometry_and_sampling(ros):

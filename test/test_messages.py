@@ -11,7 +11,7 @@ import numpy as np
 
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.numfmt import apart, num
-from cdsm_ros.ros.parameters import ROBOT_DESCRIPTIONS
+from cdsm_ros.params import ROBOT
 
 BIN = Path(sys.prefix) / 'lib' / 'cdsm_ros'
 
@@ -75,6 +75,6 @@ def test_backbone_samples_are_per_section_after_the_base_pose():
         assert backbone.shape[0] == 1 + sections * 20
         np.testing.assert_allclose(backbone[0], np.eye(4))           # the base pose first
     assert '1 + section_count * backbone_samples' in \
-        ROBOT_DESCRIPTIONS['robot.backbone_samples'][0]
+        ROBOT['robot.backbone_samples'].description
     readme = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
     assert '1 + N x samples poses (21 for one section at the default 20)' in readme

@@ -4,7 +4,7 @@ from conftest import DEFAULT_PARAMS
 import pytest
 
 from cdsm_ros.kinematics.model import ROBOT_DEFAULTS, RobotModel
-from cdsm_ros.params_file import load_params, ParamsFileError
+from cdsm_ros.params.file import load_params, ParamsFileError
 
 
 def test_default_yaml_equals_code_defaults():

@@ -9,7 +9,7 @@ from scipy.spatial import ConvexHull
 
 from cdsm_ros.kinematics.ellipsoid import mvee
 from cdsm_ros.kinematics.workspace import convex_hull, mvee_of
-from cdsm_ros.workspace_setup import compute_from_params
+from cdsm_ros.workspace_box import compute_from_params
 
 
 @pytest.fixture(scope='module')

@@ -8,8 +8,8 @@ from visualization_msgs.msg import MarkerArray
 
 from cdsm_ros.kinematics.workspace import WorkspaceResult
 from cdsm_ros.ros.workspace_node import workspace_markers
+from cdsm_ros.workspace_box import compute_from_params
 from cdsm_ros.workspace_markers import encode_marker_array, marker_specs, stamp_marker_array
-from cdsm_ros.workspace_setup import compute_from_params
 
 
 def wire(message_bytes):

@@ -24,7 +24,7 @@ from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.workspace import compute_workspace, even_subset
 from cdsm_ros.ros.conversions import cloud_points
 from cdsm_ros.ros.workspace_node import workspace_markers, WorkspaceNode
-from cdsm_ros.workspace_setup import compute_from_params, SAMPLES_MAX
+from cdsm_ros.workspace_box import compute_from_params, SAMPLES_MAX
 from cdsm_ros.workspace_worker import WorkspaceWorker
 
 SMALL = {'workspace.samples': 20000, 'workspace.compute_on_start': False}
@@ -79,7 +79,7 @@ def test_the_computation_runs_in_another_process(ros, monkeypatch):
     # Broken in this process only: the node must not compute here.
     def broken(*args, **kwargs):
         raise AssertionError('computed in the node process')
-    monkeypatch.setattr('cdsm_ros.workspace_setup.compute_workspace', broken)
+    monkeypatch.setattr('cdsm_ros.workspace_box.compute_workspace', broken)
     monkeypatch.setattr('cdsm_ros.kinematics.workspace.solve_lengths', broken)
     node, probe, client = make(ros, **{'workspace.samples': 1_500_000})
     ros.spin_until(client.service_is_ready, 10)

@@ -11,7 +11,7 @@ from std_srvs.srv import Trigger
 from test_workspace_worker import pid_exists
 from waits import wait_until
 
-from cdsm_ros.workspace_setup import SAMPLES_MAX
+from cdsm_ros.workspace_box import SAMPLES_MAX
 
 #: As ``ros2 run cdsm_ros workspace_node`` starts it (rclpy's SingleThreadedExecutor).
 EXE = Path(sys.prefix) / 'lib' / 'cdsm_ros' / 'workspace_node'

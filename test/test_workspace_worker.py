@@ -13,7 +13,7 @@ from waits import wait_until
 import workspace_faults
 
 from cdsm_ros.kinematics.workspace import CHUNK, even_subset
-from cdsm_ros.workspace_setup import compute_from_params
+from cdsm_ros.workspace_box import compute_from_params
 from cdsm_ros.workspace_worker import Outcome, Progress, QuartileProgress, WorkspaceWorker
 
 PARAMS = {'workspace.samples': 20000, 'workspace.seed': 3}

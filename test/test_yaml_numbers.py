@@ -11,9 +11,9 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from cdsm_ros.params_file import load_params
+from cdsm_ros.params.file import load_params
+from cdsm_ros.params.yaml import read_yaml
 from cdsm_ros.trials import load_trial
-from cdsm_ros.yaml_file import read_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,7 +1,8 @@
 """The actuation stack from a plain dict of parameters, without ROS.
 
 :class:`ActuationConfig` holds the ``actuation:`` block of ``config/cdsm.yaml`` (its defaults
-*are* that block: the node declares its ROS parameters from :data:`DEFAULTS`), validates it,
+*are* that block: they and the ranges come from the spec the node declares its ROS parameters
+from, :data:`cdsm_ros.params.ACTUATION`), validates it,
 and is what an :class:`~cdsm_ros.actuation.stack.ActuationStack` (simulator if requested,
 motor bus, spool mapping, bus load budget) is made from. ``cdsm run``, the bringup and the
 actuator node all go through here.
@@ -23,59 +24,26 @@ from cdsm_ros.actuation.errors import ConfigError
 from cdsm_ros.actuation.protocols import available_protocols
 from cdsm_ros.actuation.safety import OnFault
 from cdsm_ros.actuation.spool import SpoolMapping
+from cdsm_ros.params.actuation import ACTUATION
+from cdsm_ros.params.spec import PER_MOTOR
 
 if TYPE_CHECKING:
     from cdsm_ros.actuation.stack import ActuationStack
 
 _log = logging.getLogger(__name__)
 
-PREFIX = 'actuation.'
+PREFIX = ACTUATION.prefix
 
-# Name -> (default, description with unit). Must equal the `actuation:` block of
-# config/cdsm.yaml (a test checks it), so that no parameters at all run the simulated robot.
-SPEC: Dict[str, Tuple[Any, str]] = {
-    'interface': ('virtual', 'python-can interface: virtual | socketcan | ...'),
-    'channel': ('cdsm_sim', 'CAN channel (virtual channel name, or can0 / vcan0)'),
-    'bitrate': (1000000, 'CAN bitrate [bit/s] (bus-load budget; socketcan sets its own)'),
-    'protocol': ('odrive_cansimple', 'motor protocol module'),
-    'node_ids': ([1, 2, 3], 'CAN node id of each motor, 0..63'),
-    'motor_names': (['motor_1', 'motor_2', 'motor_3'], 'motor names (JointState names)'),
-    'simulate': (True, 'run the motor simulator in this process on interface/channel'),
-    'enable_on_start': (True, 'closed loop at start (false: wait for ~/enable)'),
-    'control_rate': (100.0, 'setpoint send and state publish rate [Hz]'),
-    'feedback_timeout': (0.5, 'a motor without an encoder frame for longer is stale, and '
-                         'the robot goes safe [s]'),
-    'heartbeat_timeout': (0.5, 'a motor without a heartbeat (its state and errors) for longer '
-                          'is stale, and the robot goes safe [s]'),
-    'on_fault': ('idle', 'safe state on any drive fault, silence or wrong state: idle (every '
-                 'drive idle) | hold (healthy drives hold their position, the others idle)'),
-    'spool_radius': ([0.010, 0.010, 0.010], 'spool radius per motor [m], > 0'),
-    'winding_sign': ([1.0, 1.0, 1.0], '+1: a positive angle winds the cable (shortens it), or -1'),
-    'rest_length': ([0.085, 0.085, 0.085], 'cable length at the zero angle [m]'),
-    'zero_angle': ([0.0, 0.0, 0.0], 'motor angle of the rest length [rad]'),
-    'angle_min': ([-2.0, -2.0, -2.0], 'lowest allowed motor angle [rad]'),
-    'angle_max': ([2.0, 2.0, 2.0], 'highest allowed motor angle [rad]'),
-    'encoder_rate': (100.0, 'cyclic encoder feedback rate of each drive [Hz] (budget, sim)'),
-    'heartbeat_rate': (10.0, 'cyclic heartbeat rate of each drive [Hz] (budget, sim)'),
-    'max_bus_load': (0.5, 'refuse configurations above this worst-case bus load [0..1]'),
-    'velocity_limit': (20.0, 'drive velocity limit sent on enable [rad/s]; 0: keep the '
-                       "drive's own"),
-    'current_limit': (10.0, 'drive current limit sent with velocity_limit [A]'),
-    'accel_limit': (200.0, 'simulated drives: acceleration limit [rad/s^2]'),
-    'send_timeout': (0.01, 'timeout of each CAN send [s]'),
-    'diagnostics_period': (1.0, 'period of /diagnostics [s]'),
-}
-DEFAULTS: Dict[str, Any] = {k: v[0] for k, v in SPEC.items()}
+#: Default of every parameter by local name (``'control_rate'``), from the spec
+#: (:data:`cdsm_ros.params.actuation.ACTUATION`): the ``actuation:`` block of config/cdsm.yaml.
+DEFAULTS: Dict[str, Any] = ACTUATION.defaults(local=True)
 
-#: Allowed (min, max) of the numeric parameters, for the nodes' descriptors.
-RANGES = {
-    'bitrate': (1, 8000000), 'control_rate': (0.1, 1000.0), 'feedback_timeout': (0.001, 60.0),
-    'heartbeat_timeout': (0.001, 60.0), 'encoder_rate': (0.1, 1000.0),
-    'heartbeat_rate': (0.1, 1000.0),
-    'max_bus_load': (0.01, 1.0), 'velocity_limit': (0.0, 1.0e4), 'current_limit': (0.0, 1.0e3),
-    'accel_limit': (0.001, 1.0e6), 'send_timeout': (0.0001, 1.0),
-    'diagnostics_period': (0.01, 60.0),
-}
+# What __post_init__ checks, by kind, from the spec's types, ranges and length rules.
+_STRINGS = ACTUATION.local_names(lambda p: p.type == 'str' and p.name != 'actuation.on_fault')
+_FLAGS = ACTUATION.local_names(lambda p: p.type == 'bool')
+_RANGED = ACTUATION.local_names(lambda p: p.type in ('int', 'float') and p.has_range)
+_PER_MOTOR = ACTUATION.local_names(lambda p: p.type == 'float[]' and p.length == PER_MOTOR)
+_NODE_IDS = ACTUATION['actuation.node_ids']
 
 
 def _list(name: str, value, kind) -> tuple:
@@ -90,7 +58,11 @@ def _list(name: str, value, kind) -> tuple:
 
 @dataclass(frozen=True)
 class ActuationConfig:
-    """Validated actuation parameters (SI units; see :data:`SPEC` for each one)."""
+    """Validated actuation parameters (SI units; see :data:`~cdsm_ros.params.ACTUATION`).
+
+    The fields are the spec's entries by local name, in its order (a test checks it); their
+    defaults and the ranges checked come from the spec.
+    """
 
     interface: str = DEFAULTS['interface']
     channel: str = DEFAULTS['channel']
@@ -122,7 +94,7 @@ class ActuationConfig:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        for name in ('interface', 'channel', 'protocol'):
+        for name in _STRINGS:
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ConfigError(f'actuation.{name} must be a non-empty string')
         if self.protocol not in available_protocols():
@@ -134,34 +106,33 @@ class ActuationConfig:
         if n == 0 or len(set(self.node_ids)) != n:
             raise ConfigError(f'actuation.node_ids must be distinct and non-empty, got '
                               f'{list(self.node_ids)}')
-        bad = [i for i in self.node_ids if not 0 <= i <= 63]
+        bad = [i for i in self.node_ids if not _NODE_IDS.in_range(i)]
         if bad:
-            raise ConfigError(f'actuation.node_ids must be in 0..63, got {bad}')
+            raise ConfigError(f'actuation.node_ids must be in {_NODE_IDS.minimum}..'
+                              f'{_NODE_IDS.maximum}, got {bad}')
         if len(self.motor_names) != n or len(set(self.motor_names)) != n:
             raise ConfigError(f'actuation.motor_names: expected {n} distinct names (one per '
                               f'node id), got {list(self.motor_names)}')
-        for name in ('spool_radius', 'winding_sign', 'rest_length', 'zero_angle', 'angle_min',
-                     'angle_max'):
+        for name in _PER_MOTOR:
             values = _list(name, getattr(self, name), float)
             if len(values) != n:
                 raise ConfigError(f'actuation.{name}: expected {n} values (one per motor), '
                                   f'got {len(values)}')
             set_(self, name, values)
-        for name in ('simulate', 'enable_on_start'):
+        for name in _FLAGS:
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f'actuation.{name} must be true or false')
         set_(self, 'bitrate', int(self.bitrate))
         OnFault.parse(self.on_fault)
-        positive = ('bitrate', 'control_rate', 'feedback_timeout', 'heartbeat_timeout',
-                    'max_bus_load', 'accel_limit', 'send_timeout', 'diagnostics_period',
-                    'encoder_rate', 'heartbeat_rate')
-        for name in positive + ('velocity_limit', 'current_limit'):
-            value = float(getattr(self, name))
-            if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
-                op = '>' if name in positive else '>='
-                raise ConfigError(f'actuation.{name} must be finite and {op} 0, got {value}')
-        if self.max_bus_load > 1.0:
-            raise ConfigError(f'actuation.max_bus_load must be <= 1, got {self.max_bus_load}')
+        for name in _RANGED:
+            param = ACTUATION[PREFIX + name]
+            try:
+                value = float(getattr(self, name))
+            except (TypeError, ValueError):
+                value = math.nan
+            if not param.in_range(value):
+                raise ConfigError(f'actuation.{name} must be finite and in '
+                                  f'{param.range_text()}, got {getattr(self, name)!r}')
         # The safety policy judges each drive on its heartbeats and its encoder frames: a
         # timeout shorter than two of their periods would make the robot safe on one late
         # frame.
@@ -198,8 +169,9 @@ class ActuationConfig:
         values = {}
         for key, value in (params or {}).items():
             name = key[len(PREFIX):] if key.startswith(PREFIX) else key
-            if name not in SPEC:
-                raise ConfigError(f'unknown actuation parameter {key!r}; known: {sorted(SPEC)}')
+            if PREFIX + name not in ACTUATION:
+                raise ConfigError(f'unknown actuation parameter {key!r}; known: '
+                                  f'{sorted(DEFAULTS)}')
             values[name] = value
         return cls(**values)
 
@@ -212,7 +184,7 @@ class ActuationConfig:
         ParamsFileError, ConfigError
             (ValueErrors) A file that cannot be read, or bad values (named).
         """
-        from cdsm_ros.params_file import load_params
+        from cdsm_ros.params.file import load_params
         params = load_params(path, node)
         return cls.from_params({k: v for k, v in params.items() if k.startswith(PREFIX)})
 

@@ -8,7 +8,7 @@ import math
 import sys
 from typing import Any, Dict, Optional
 
-from cdsm_ros.params_file import load_params
+from cdsm_ros.params.file import load_params
 
 #: Length units the command line accepts, with their size in metres.
 UNITS = {'m': 1.0, 'mm': 1e-3}

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.task import Future
 
-    from cdsm_ros.params_file import load_params
+    from cdsm_ros.params.file import load_params
     from cdsm_ros.ros.bringup import create_nodes
     from cdsm_ros.ros.node_support import init, NodeThreadsExecutor, report_drives
     from cdsm_ros.ros.node_support import shutdown, SHUTDOWN_TIMEOUT, spin_until

@@ -7,7 +7,7 @@ from pathlib import Path
 import sys
 
 from cdsm_ros.cli.common import add_params_argument, print_json, read_params
-from cdsm_ros.workspace_setup import compute_from_params
+from cdsm_ros.workspace_box import compute_from_params
 
 
 def add_parser(sub) -> None:

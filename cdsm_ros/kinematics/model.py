@@ -13,26 +13,15 @@ from typing import Any, Dict, List, Mapping, NamedTuple
 import numpy as np
 
 from cdsm_ros.kinematics.cables import CableGeometry, configuration_from_lengths
-from cdsm_ros.kinematics.cables import geometry_from_params, PAPER_CABLE_ANGLES
+from cdsm_ros.kinematics.cables import geometry_from_params
 from cdsm_ros.kinematics.pcc import backbone_transforms, Configuration, section_transforms
+# BACKBONE_SAMPLES_MAX (50): the largest robot.backbone_samples, the spec's maximum (the
+# measurement behind it is there).
+from cdsm_ros.params.robot import BACKBONE_SAMPLES_MAX, ROBOT
 
-#: Largest ``robot.backbone_samples`` (poses per section). The kinematics node's cost per
-#: input is about linear in the backbone poses (building the Path message dominates):
-#: measured on this project's 2-core machine for 3 sections, 2.8 ms per message at 50 samples
-#: (5.5 ms with RViz markers subscribed), 5.4 ms at 100 (10 ms with markers) and 9.5 ms at
-#: 200, against the 10 ms period of a 100 Hz input. 50 keeps the node under 30 % of a core
-#: at 100 Hz (under 60 % with markers) and still draws a smooth arc (a bend of 1.5 rad is
-#: 0.03 rad per pose).
-BACKBONE_SAMPLES_MAX = 50
-
-#: Defaults of the ``robot.*`` parameters: the paper's robot (equal to config/cdsm.yaml).
-ROBOT_DEFAULTS: Dict[str, Any] = {
-    'robot.section_count': 1,
-    'robot.cable_offset': [0.020],
-    'robot.cable_angles': [float(a) for a in PAPER_CABLE_ANGLES],
-    'robot.cable_names': ['cable_1', 'cable_2', 'cable_3'],
-    'robot.backbone_samples': 20,
-}
+#: Defaults of the ``robot.*`` parameters, from the spec: the paper's robot (equal to
+#: config/cdsm.yaml).
+ROBOT_DEFAULTS: Dict[str, Any] = ROBOT.defaults()
 
 
 class ForwardResult(NamedTuple):

@@ -10,7 +10,7 @@ from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any, Dict, Optional, Union
 
-from cdsm_ros.yaml_file import read_yaml
+from cdsm_ros.params.yaml import read_yaml
 
 
 class ParamsFileError(ValueError):

@@ -47,15 +47,17 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from cdsm_ros import topics
-from cdsm_ros.actuation.config import ActuationConfig, SPEC as ACTUATION_SPEC
+from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.actuation.safety import DriveFault, FaultKind
-from cdsm_ros.ros.node_support import actuation_parameter_docs, declare, forward_logging
-from cdsm_ros.ros.node_support import ParameterDoc, spin_node
-from cdsm_ros.ros.parameters import declare_actuation_parameters
+from cdsm_ros.params import ACTUATION, ROBOT
+from cdsm_ros.ros.node_support import forward_logging, spec_parameter_docs, spin_node
+from cdsm_ros.ros.parameters import declare_spec
 
-DEFAULT_CABLE_NAMES = ['cable_1', 'cable_2', 'cable_3']
+DEFAULT_CABLE_NAMES = ROBOT['robot.cable_names'].value
+#: The actuation parameters read-only on this node: all but zero_angle, which ~/zero stores.
+_FIXED = [name for name in ACTUATION if name != 'actuation.zero_angle']
 
 #: The safety policy in one line, for /diagnostics and the log.
 POLICY = ('any drive faulted, silent (no heartbeat within heartbeat_timeout or no encoder '
@@ -96,14 +98,12 @@ class ActuatorNode(Node):
     def _setup(self) -> None:
         # zero_angle is writable only for the node itself: ~/zero stores the new zero there,
         # so that `ros2 param get/dump` show (and save) the calibration in use.
-        params = declare_actuation_parameters(
-            self, [n for n in ACTUATION_SPEC if n != 'zero_angle'])
-        params.update(declare_actuation_parameters(self, ['zero_angle'], read_only=False))
+        params = declare_spec(self, ACTUATION, _FIXED)
+        params.update(declare_spec(self, ACTUATION, ['actuation.zero_angle'], read_only=False))
         self._storing_zero = False
         self.add_on_set_parameters_callback(self._guard_zero_angle)
-        self.cable_names = list(declare(
-            self, 'robot.cable_names', DEFAULT_CABLE_NAMES,
-            'cable names in sensor_msgs/JointState, one per motor, same order', read_only=True))
+        self.cable_names = list(declare_spec(self, ROBOT, ['robot.cable_names'],
+                                             read_only=True)['robot.cable_names'])
         self.config = ActuationConfig.from_params(params)
         if len(self.cable_names) != self.config.n_motors:
             raise ValueError(f'robot.cable_names has {len(self.cable_names)} names for '
@@ -417,11 +417,9 @@ def _age(age: float) -> str:
 #: The parameters as the node declares them, for ``actuator_node --help`` (a test compares
 #: them with the node's declarations).
 HELP_PARAMETERS = {'actuator_node': [
-    *actuation_parameter_docs([n for n in ACTUATION_SPEC if n != 'zero_angle']),
-    *actuation_parameter_docs(['zero_angle'], read_only=False),
-    ParameterDoc('robot.cable_names', DEFAULT_CABLE_NAMES,
-                 'cable names in sensor_msgs/JointState, one per motor, same order',
-                 read_only=True),
+    *spec_parameter_docs(ACTUATION, _FIXED),
+    *spec_parameter_docs(ACTUATION, ['actuation.zero_angle'], read_only=False),
+    *spec_parameter_docs(ROBOT, ['robot.cable_names'], read_only=True),
 ]}
 
 

@@ -43,11 +43,11 @@ from cdsm_ros import topics
 from cdsm_ros.kinematics.cables import CABLES_PER_SECTION, PAPER_CABLE_ANGLES
 from cdsm_ros.kinematics.length_scale import check_length_scale
 from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.params import FRAMES
 from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_msg
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
-from cdsm_ros.ros.node_support import declare, robot_parameter_docs, spec_parameter_docs
-from cdsm_ros.ros.node_support import spin_node
-from cdsm_ros.ros.parameters import declare_robot_parameters
+from cdsm_ros.ros.node_support import robot_parameter_docs, spec_parameter_docs, spin_node
+from cdsm_ros.ros.parameters import declare_robot_parameters, declare_spec
 from cdsm_ros.ros.tf import frame_problem, FrameNames, frames_problem, load_tf_message
 from cdsm_ros.ros.tf import NO_TF_HINT, section_tf, static_tf, TfBroadcaster
 
@@ -57,16 +57,6 @@ PENDING_PERIOD = 10.0   # s between reminders that a staged parameter set is pen
 #: Parameters that make up the model and its frames: changed together (staged, see above).
 FRAME_PARAMETERS = ('base_frame', 'tip_frame', 'frame_prefix')
 
-#: The node's own parameters besides ``robot.*``: name -> (default, description with unit).
-NODE_SPEC = {
-    'base_frame': ('cdsm_base', 'frame id of the manipulator base (all outputs)'),
-    'tip_frame': ('cdsm_tip', 'frame id of the tip (TF child of the last section)'),
-    'frame_prefix': ('', 'prefix of every frame id published (base_frame, tip_frame, '
-                         "section_<k>), e.g. 'arm1/' for one of two arms; empty: none"),
-    'publish_tf': (True, 'broadcast base_frame -> section_<k> on /tf (stamp of the input) and '
-                         'section_N -> tip_frame on /tf_static (needs tf2_msgs)'),
-}
-
 
 class KinematicsNode(Node):
     """Run the forward model on every ``cable_lengths`` message."""
@@ -74,9 +64,8 @@ class KinematicsNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('kinematics_node', **kwargs)
         params = declare_robot_parameters(self)
-        for name in FRAME_PARAMETERS:
-            params[name] = declare(self, name, *NODE_SPEC[name])
-        self._publish_tf = declare(self, 'publish_tf', *NODE_SPEC['publish_tf'])
+        params.update(declare_spec(self, FRAMES, FRAME_PARAMETERS))
+        self._publish_tf = declare_spec(self, FRAMES, ['publish_tf'])['publish_tf']
         self._group = frozenset(params)          # the staged parameters (see the module doc)
         self._params = params                    # the consistent set in use
         self._staged: Dict[str, object] = {}     # accepted, waiting for a consistent set
@@ -303,8 +292,7 @@ class KinematicsNode(Node):
 
 
 #: The parameters as the node declares them, for ``kinematics_node --help``.
-HELP_PARAMETERS = {'kinematics_node': [*robot_parameter_docs(),
-                                       *spec_parameter_docs(NODE_SPEC)]}
+HELP_PARAMETERS = {'kinematics_node': [*robot_parameter_docs(), *spec_parameter_docs(FRAMES)]}
 
 
 def main(args=None) -> int:

@@ -42,6 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from cdsm_ros import entry
+from cdsm_ros.params import ACTUATION, Param, ROBOT, Spec
 
 _TYPES = {
     bool: ParameterType.PARAMETER_BOOL,
@@ -149,40 +150,37 @@ class ParameterDoc:
     maximum: Optional[float] = None
     read_only: bool = False
 
+    @classmethod
+    def of(cls, param: Param, read_only: Optional[bool] = None,
+           default: Any = None) -> 'ParameterDoc':
+        """Return the doc of a spec entry; ``read_only`` and ``default`` replace the entry's."""
+        return cls(param.name, param.value if default is None else default, param.text,
+                   param.minimum, param.maximum,
+                   param.read_only if read_only is None else read_only)
 
-def spec_parameter_docs(spec: Mapping[str, tuple], read_only: bool = False,
-                        names: Optional[Iterable[str]] = None) -> List[ParameterDoc]:
-    """Docs of a spec table ``name -> (default, description[, minimum, maximum])``.
 
-    The shape of :data:`cdsm_ros.workspace_setup.WORKSPACE_SPEC` (with a range) and of the
-    nodes' own tables (without); ``names`` picks and orders entries (default: all).
+def spec_parameter_docs(spec: Spec, names: Optional[Iterable[str]] = None,
+                        read_only: Optional[bool] = None,
+                        defaults: Optional[Mapping[str, Any]] = None) -> List[ParameterDoc]:
+    """Docs of entries of a parameter spec (:mod:`cdsm_ros.params`), as a node declares them.
+
+    ``names`` (full or local) picks and orders entries (default: all); ``read_only``
+    replaces the spec's flag and ``defaults`` (by full name) its defaults, for this node.
+    :func:`cdsm_ros.ros.parameters.declare_spec` declares exactly these.
     """
-    docs = []
-    for name in spec if names is None else names:
-        default, description, *bounds = spec[name]
-        lo, hi = (list(bounds) + [None, None])[:2]
-        docs.append(ParameterDoc(name, default, description, lo, hi, read_only))
-    return docs
+    defaults = defaults or {}
+    return [ParameterDoc.of(p, read_only, defaults.get(p.name)) for p in spec.select(names)]
 
 
-def robot_parameter_docs(read_only: bool = False) -> List[ParameterDoc]:
+def robot_parameter_docs(read_only: Optional[bool] = None) -> List[ParameterDoc]:
     """Docs of the ``robot.*`` parameters, as ``declare_robot_parameters`` declares them."""
-    from cdsm_ros.kinematics.model import ROBOT_DEFAULTS
-    from cdsm_ros.ros.parameters import ROBOT_DESCRIPTIONS     # it imports this module
-    return [ParameterDoc(name, default, *ROBOT_DESCRIPTIONS[name], read_only=read_only)
-            for name, default in ROBOT_DEFAULTS.items()]
+    return spec_parameter_docs(ROBOT, read_only=read_only)
 
 
 def actuation_parameter_docs(names: Optional[Iterable[str]] = None,
-                             read_only: bool = True) -> List[ParameterDoc]:
+                             read_only: Optional[bool] = None) -> List[ParameterDoc]:
     """Docs of ``actuation.<name>``, as ``declare_actuation_parameters`` declares them."""
-    from cdsm_ros.actuation.config import PREFIX, RANGES, SPEC
-    docs = []
-    for name in SPEC if names is None else names:
-        default, description = SPEC[name]
-        lo, hi = RANGES.get(name, (None, None))
-        docs.append(ParameterDoc(PREFIX + name, default, description, lo, hi, read_only))
-    return docs
+    return spec_parameter_docs(ACTUATION, names, read_only=read_only)
 
 
 def _show(value: Any) -> str:

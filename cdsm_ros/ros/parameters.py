@@ -1,61 +1,72 @@
-"""Declarations of the parameters several nodes share: ``robot.*`` and ``actuation.*``.
+"""Declarations from the parameter specs: every node declares through :func:`declare_spec`.
 
-One place for their descriptors, so that every node that reads a name shows the same
-description, unit and range (``ros2 param describe``).
+One place turns a spec entry (:class:`cdsm_ros.params.Param`) into a ROS declaration, so that
+every node that reads a name shows the same description, unit and range (``ros2 param
+describe``), and the ``--help`` tables (:func:`~cdsm_ros.ros.node_support.spec_parameter_docs`)
+are the same records the declarations are made from.
 """
 
 from __future__ import annotations
 
-from typing import Dict, Iterable, Optional
+from typing import Any, Dict, Iterable, Mapping, Optional
 
 from rclpy.node import Node
 
-from cdsm_ros.actuation.config import PREFIX, RANGES, SPEC
-from cdsm_ros.kinematics.cables import CABLE_ANGLE_MAX, CABLE_OFFSET_MAX, CABLE_OFFSET_MIN
-from cdsm_ros.kinematics.model import BACKBONE_SAMPLES_MAX, ROBOT_DEFAULTS
-from cdsm_ros.ros.node_support import declare
-
-#: Description (with unit), minimum and maximum of each ``robot.*`` parameter: the ranges of
-#: the model (:mod:`cdsm_ros.kinematics.cables`, :mod:`~cdsm_ros.kinematics.model`). For the
-#: arrays the range goes into ``additional_constraints`` and the model checks the elements.
-ROBOT_DESCRIPTIONS = {
-    'robot.section_count': ('number of constant-curvature sections', 1, 64),
-    'robot.cable_offset': ('distance d of the cables from the backbone, one per section [m]',
-                           CABLE_OFFSET_MIN, CABLE_OFFSET_MAX),
-    'robot.cable_angles': ('angle of each cable around the backbone from the base x axis, '
-                           'three per section, section-major [rad]', -CABLE_ANGLE_MAX,
-                           CABLE_ANGLE_MAX),
-    'robot.cable_names': ('names of the cables in cable_lengths (JointState), section-major',
-                          None, None),
-    'robot.backbone_samples': ('poses per section in the backbone path, after its first '
-                               'pose, the base: 1 + section_count * backbone_samples poses in '
-                               f'all (at most {BACKBONE_SAMPLES_MAX}: the node keeps up with '
-                               '100 Hz input)', 1, BACKBONE_SAMPLES_MAX),
-}
+from cdsm_ros.params import ACTUATION, ROBOT, Spec
+from cdsm_ros.ros.node_support import declare, ParameterDoc, spec_parameter_docs
 
 
-def declare_robot_parameters(node: Node, read_only: bool = False) -> Dict[str, object]:
+def declare_doc(node: Node, doc: ParameterDoc) -> Any:
+    """Declare one parameter as ``doc`` describes it; return its value after overrides."""
+    return declare(node, doc.name, doc.default, doc.description, minimum=doc.minimum,
+                   maximum=doc.maximum, read_only=doc.read_only)
+
+
+def declare_spec(node: Node, spec: Spec, names: Optional[Iterable[str]] = None, *,
+                 read_only: Optional[bool] = None,
+                 defaults: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+    """Declare entries of ``spec`` on ``node`` with their descriptors; return values by name.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node.
+    spec : Spec
+        The table (:mod:`cdsm_ros.params`).
+    names : iterable of str, optional
+        Entries to declare, full or local names, in that order; default: all, in the
+        table's order.
+    read_only : bool, optional
+        Declare them read-only or not, whatever the table says (a node that handles a
+        change itself); default: the table's.
+    defaults : mapping, optional
+        Defaults by full name that replace the table's for this node (the recorder's
+        constructor arguments).
+
+    Returns
+    -------
+    dict
+        Value of each parameter after overrides (params file, command line), by full name.
+
+    Raises
+    ------
+    ValueError
+        A value of the wrong type or out of range (naming the parameter).
+    """
+    docs = spec_parameter_docs(spec, names, read_only=read_only, defaults=defaults)
+    return {doc.name: declare_doc(node, doc) for doc in docs}
+
+
+def declare_robot_parameters(node: Node, read_only: Optional[bool] = None) -> Dict[str, Any]:
     """Declare the ``robot.*`` parameters on ``node``; return their values by full name."""
-    values = {}
-    for name, default in ROBOT_DEFAULTS.items():
-        text, lo, hi = ROBOT_DESCRIPTIONS[name]
-        values[name] = declare(node, name, default, text, minimum=lo, maximum=hi,
-                               read_only=read_only)
-    return values
+    return declare_spec(node, ROBOT, read_only=read_only)
 
 
 def declare_actuation_parameters(node: Node, names: Optional[Iterable[str]] = None,
-                                 read_only: bool = True) -> Dict[str, object]:
+                                 read_only: Optional[bool] = None) -> Dict[str, Any]:
     """Declare ``actuation.<name>`` for ``names`` (default all); return values by full name.
 
-    Descriptions and defaults come from :data:`cdsm_ros.actuation.config.SPEC`, ranges from
-    :data:`~cdsm_ros.actuation.config.RANGES`. Read-only by default: the CAN set-up and the
-    spool mapping need a restart.
+    Read-only unless ``read_only`` is False (the table's: the CAN set-up and the spool
+    mapping need a restart).
     """
-    values = {}
-    for name in SPEC if names is None else names:
-        default, description = SPEC[name]
-        lo, hi = RANGES.get(name, (None, None))
-        values[PREFIX + name] = declare(node, PREFIX + name, default, description,
-                                        minimum=lo, maximum=hi, read_only=read_only)
-    return values
+    return declare_spec(node, ACTUATION, names, read_only=read_only)

@@ -23,9 +23,10 @@ from typing import Dict, List, Optional, Sequence
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from cdsm_ros.params import RECORDER
 from cdsm_ros.recording import BagWriter, make_qos
-from cdsm_ros.ros.node_support import declare, spin_node
-from cdsm_ros.topics import SUITE_TOPICS
+from cdsm_ros.ros.node_support import spec_parameter_docs, spin_node
+from cdsm_ros.ros.parameters import declare_spec
 
 
 def message_class(type_name: str):
@@ -106,26 +107,16 @@ class Recorder(Node):
             raise
 
     def _setup(self, output: str, topics: Optional[Sequence[str]], storage: str) -> None:
-        output = declare(self, 'output', str(output), 'bag directory to create', read_only=True)
-        storage = declare(self, 'storage', storage, 'bag storage: mcap | sqlite3',
-                          read_only=True)
-        names = declare(self, 'topics', list(topics or SUITE_TOPICS),
-                        'topics to record (relative names follow the namespace)',
-                        read_only=True)
-        discovery = declare(self, 'discovery_period', 0.2,
-                            'period of the search for new publishers [s]', minimum=0.01,
-                            maximum=60.0)
-        fast = declare(self, 'fast_discovery_period', 0.01,
-                       'period of the search for new publishers at start [s]', minimum=0.001,
-                       maximum=60.0)
-        self._fast_until = time.monotonic() + declare(
-            self, 'fast_discovery_time', 3.0,
-            'how long the search runs at fast_discovery_period after start [s]', minimum=0.0,
-            maximum=3600.0)
+        # The constructor's arguments are this node's defaults of the first three.
+        given = {'output': str(output), 'storage': storage}
+        if topics:
+            given['topics'] = list(topics)
+        own = declare_spec(self, RECORDER, defaults=given)
+        output, storage, names = own['output'], own['storage'], own['topics']
+        discovery, fast = own['discovery_period'], own['fast_discovery_period']
+        self._fast_until = time.monotonic() + own['fast_discovery_time']
         self._discovery_period = discovery
-        flush = declare(self, 'flush_period', 1.0,
-                        'period of the flush to disk (the most a crash loses) [s]',
-                        minimum=0.01, maximum=3600.0)
+        flush = own['flush_period']
         self.topics: List[str] = [self.resolve_topic_name(t) for t in names]
         self._bag = BagWriter(output, storage).open()
         self._subs: Dict[str, object] = {}
@@ -222,6 +213,10 @@ class Recorder(Node):
         if getattr(self, '_bag', None) is not None:
             self.close()
         return super().destroy_node()
+
+
+#: The parameters as the node declares them by default, for ``recorder --help``.
+HELP_PARAMETERS = {'recorder': spec_parameter_docs(RECORDER)}
 
 
 def main(args: Optional[List[str]] = None) -> int:

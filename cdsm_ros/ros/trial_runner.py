@@ -44,10 +44,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from cdsm_ros.ros.node_support import actuation_parameter_docs, command_line, declare, init
-from cdsm_ros.ros.node_support import ParameterDoc, robot_parameter_docs, shutdown
+from cdsm_ros.params import TRIAL_RUNNER
+from cdsm_ros.ros.node_support import actuation_parameter_docs, command_line, init
+from cdsm_ros.ros.node_support import robot_parameter_docs, shutdown, spec_parameter_docs
 from cdsm_ros.ros.node_support import spin_until, STARTUP_ERRORS, StopRequest
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
+from cdsm_ros.ros.parameters import declare_spec
 from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, MOTOR_STATES
 from cdsm_ros.topics import TRIAL_SCHEDULE
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
@@ -135,32 +137,19 @@ class TrialRunner(Node):
             raise
 
     def _setup(self, trial: Optional[Trial], on_progress, ready) -> None:
-        trial_file = declare(self, 'trial_file', '', 'trial YAML to play (config/trials/)',
-                             read_only=True)
-        self.publish_rate = declare(self, 'publish_rate', 50.0, 'setpoint publish rate [Hz]',
-                                    minimum=0.1, maximum=1000.0, read_only=True)
-        self.start_timeout = declare(self, 'start_timeout', 10.0, 'longest wait for the '
-                                     'actuator to subscribe to the commands [s]',
-                                     minimum=0.0, maximum=3600.0, read_only=True)
-        self.state_timeout = declare(self, 'state_timeout', 3.0, 'longest wait, once the '
-                                     'actuator has subscribed, for its /diagnostics and for '
-                                     'motor_states to start the first ramp from [s]',
-                                     minimum=0.0, maximum=3600.0, read_only=True)
-        self.state_max_age = declare(self, 'state_max_age', 0.5, 'oldest motor_states '
-                                     'value the first ramp may start from [s]',
-                                     minimum=0.001, maximum=3600.0, read_only=True)
-        self.actuator_name = declare(self, 'actuator_name', 'actuator_node', 'node name of '
-                                     "the actuator, whose '<name>: can bus' /diagnostics "
-                                     'status says whether it accepts commands',
-                                     read_only=True)
+        own = declare_spec(self, TRIAL_RUNNER)
+        trial_file = own['trial_file']
+        self.publish_rate = own['publish_rate']
+        self.start_timeout = own['start_timeout']
+        self.state_timeout = own['state_timeout']
+        self.state_max_age = own['state_max_age']
+        self.actuator_name = own['actuator_name']
+        self.min_subscribers = own['min_subscribers']
         # The actuator's diagnostics carry its fully qualified name; a relative
         # actuator_name is in this node's namespace, as a topic name would be.
         ns = self.get_namespace().rstrip('/')
         self._actuator_fqn = (self.actuator_name if self.actuator_name.startswith('/')
                               else f'{ns}/{self.actuator_name}')
-        self.min_subscribers = declare(self, 'min_subscribers', 1, 'subscribers each command '
-                                       'topic needs before the trial starts', minimum=0,
-                                       maximum=100)
         params = declare_actuation_parameters(self, LIMIT_PARAMS)
         params.update(declare_robot_parameters(self, read_only=True))
         self.limits = TrialLimits.from_params(params)
@@ -389,20 +378,7 @@ class TrialRunner(Node):
 #: The parameters as the node declares them, for ``trial_runner --help`` (a test compares
 #: them with the node's declarations).
 HELP_PARAMETERS = {'trial_runner': [
-    ParameterDoc('trial_file', '', 'trial YAML to play (config/trials/)', read_only=True),
-    ParameterDoc('publish_rate', 50.0, 'setpoint publish rate [Hz]', 0.1, 1000.0, True),
-    ParameterDoc('start_timeout', 10.0, 'longest wait for the actuator to subscribe to the '
-                 'commands [s]', 0.0, 3600.0, True),
-    ParameterDoc('state_timeout', 3.0, 'longest wait, once the actuator has subscribed, for '
-                 'its /diagnostics and for motor_states to start the first ramp from [s]',
-                 0.0, 3600.0, True),
-    ParameterDoc('state_max_age', 0.5, 'oldest motor_states value the first ramp may start '
-                 'from [s]', 0.001, 3600.0, True),
-    ParameterDoc('actuator_name', 'actuator_node', "node name of the actuator, whose '<name>: "
-                 "can bus' /diagnostics status says whether it accepts commands",
-                 read_only=True),
-    ParameterDoc('min_subscribers', 1, 'subscribers each command topic needs before the '
-                 'trial starts', 0, 100),
+    *spec_parameter_docs(TRIAL_RUNNER),
     *actuation_parameter_docs(LIMIT_PARAMS),
     *robot_parameter_docs(read_only=True),
 ]}

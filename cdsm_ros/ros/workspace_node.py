@@ -13,7 +13,7 @@ SingleThreadedExecutor). A second request while one runs is answered at once wit
 false; progress is logged at most once per quarter of the samples.
 
 Parameters are checked when set (``ros2 param set``, ``ros2 param load``) and at start-up,
-by building what ``~/compute`` builds (:func:`cdsm_ros.workspace_setup.prepare`): a bad value
+by building what ``~/compute`` builds (:func:`cdsm_ros.workspace_box.prepare`): a bad value
 is refused with the parameter, the value and what is allowed, and a bad params file stops
 the node at start with one line.
 
@@ -55,13 +55,15 @@ from visualization_msgs.msg import Marker, MarkerArray
 from cdsm_ros import topics
 from cdsm_ros.kinematics.workspace import WorkspaceResult
 from cdsm_ros.numfmt import num
+from cdsm_ros.params import FRAMES, WORKSPACE, WORKSPACE_NODE
 from cdsm_ros.ros.conversions import point_cloud
-from cdsm_ros.ros.node_support import actuation_parameter_docs, declare, robot_parameter_docs
+from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
 from cdsm_ros.ros.node_support import spec_parameter_docs, spin_node
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
+from cdsm_ros.ros.parameters import declare_spec
 from cdsm_ros.ros.tf import frame_problem
+from cdsm_ros.workspace_box import prepare, SPOOL_PARAMS
 from cdsm_ros.workspace_markers import marker_specs, stamp_marker_array
-from cdsm_ros.workspace_setup import prepare, SPOOL_PARAMS, WORKSPACE_SPEC
 from cdsm_ros.workspace_worker import Event, Outcome, Progress, WorkspaceWorker
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -70,16 +72,8 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 #: The ``actuation.*`` parameters that follow the actuator (see the module docstring).
 FOLLOWED = tuple(f'actuation.{name}' for name in SPOOL_PARAMS)
 
-#: The node's own parameters besides ``robot.*``, ``workspace.*`` and ``actuation.*``:
-#: name -> (default, description with unit).
-NODE_SPEC = {
-    'base_frame': ('cdsm_base', 'frame id of the manipulator base, before frame_prefix'),
-    'frame_prefix': ('', 'prefix of every frame id published (points, markers), '
-                         "e.g. 'arm1/' for one of two arms; empty: none"),
-    'actuator_name': ('actuator_node', 'node whose actuation.* spool parameters this node '
-                                       'follows (/parameter_events); relative names are in '
-                                       "this node's namespace"),
-}
+#: The frame parameters the node declares (of :data:`cdsm_ros.params.FRAMES`).
+FRAME_PARAMS = ('base_frame', 'frame_prefix')
 
 #: Why a set of a followed parameter from outside is refused.
 FOLLOW_REASON = ('{name} follows the actuator ({actuator}): it changes with the actuator '
@@ -139,14 +133,12 @@ class WorkspaceNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('workspace_node', **kwargs)
         self._params: Dict[str, object] = declare_robot_parameters(self)
-        for name, (default, text, lo, hi) in WORKSPACE_SPEC.items():
-            self._params[name] = declare(self, name, default, text, minimum=lo, maximum=hi)
+        self._params.update(declare_spec(self, WORKSPACE))
         # Not read_only in the descriptor (that would refuse this node's own updates too):
         # _on_set_parameters refuses every set but the ones _on_parameter_event makes.
         self._params.update(declare_actuation_parameters(self, SPOOL_PARAMS, read_only=False))
-        for name, (default, text) in NODE_SPEC.items():
-            self._params[name] = declare(self, name, default, text,
-                                         read_only=name == 'actuator_name')
+        self._params.update(declare_spec(self, FRAMES, FRAME_PARAMS))
+        self._params.update(declare_spec(self, WORKSPACE_NODE))
         try:
             self._check(self._current_params())     # a bad params file: one line, no start
         except (TypeError, ValueError) as exc:
@@ -351,10 +343,9 @@ class WorkspaceNode(Node):
 
 #: The parameters as the node declares them, for ``workspace_node --help``.
 HELP_PARAMETERS = {'workspace_node': [
-    *robot_parameter_docs(), *spec_parameter_docs(WORKSPACE_SPEC),
+    *robot_parameter_docs(), *spec_parameter_docs(WORKSPACE),
     *actuation_parameter_docs(SPOOL_PARAMS, read_only=False),
-    *spec_parameter_docs(NODE_SPEC, names=['base_frame', 'frame_prefix']),
-    *spec_parameter_docs(NODE_SPEC, read_only=True, names=['actuator_name']),
+    *spec_parameter_docs(FRAMES, FRAME_PARAMS), *spec_parameter_docs(WORKSPACE_NODE),
 ]}
 
 

@@ -53,8 +53,8 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
+from cdsm_ros.params.yaml import read_yaml
 from cdsm_ros.trials.limits import TrialLimits
-from cdsm_ros.yaml_file import read_yaml
 
 MOTOR_ANGLES = 'motor_angles'
 CABLE_LENGTHS = 'cable_lengths'

@@ -1,15 +1,16 @@
-"""The ``workspace.*`` parameters and the cable length box they describe.
+"""The cable length box of the ``workspace.*`` parameters, and a computation checked from them.
 
 Shared by ``workspace_node`` and ``cdsm workspace``, so both compute the same thing from
-the same params file. The box comes either from the motor angle limits through the spool
-mapping (``workspace.length_source: motor_limits``, the default: what the actuators can
-really do) or from explicit cable length ranges (``cable_ranges``).
+the same params file (the parameters, their defaults and ranges are in
+:data:`cdsm_ros.params.WORKSPACE`). The box comes either from the motor angle limits through
+the spool mapping (``workspace.length_source: motor_limits``, the default: what the
+actuators can really do) or from explicit cable length ranges (``cable_ranges``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Mapping, Optional, Tuple
+from typing import Any, Callable, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -17,43 +18,12 @@ from cdsm_ros.actuation.spool import SpoolMapping
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.workspace import check_boundary_grid, compute_workspace
 from cdsm_ros.kinematics.workspace import WorkspaceResult
+from cdsm_ros.params.actuation import ACTUATION
+# SAMPLES_MAX: the most workspace.samples, the spec's maximum (the measurement is there).
+from cdsm_ros.params.workspace import SAMPLES_MAX, WORKSPACE
 
-#: Most ``workspace.samples``. Measured on the project's machine (2 cores, 24 GB; other jobs
-#: running), default robot, one computation as the worker process runs it (one BLAS thread,
-#: nice 10; time of the computation, peak RSS of the process; the worker's start adds
-#: ~0.5 s): 200 k: 0.4 s, 0.12 GB; 1 M: 2.0 s, 0.22 GB; 2 M: 4.3 s, 0.35 GB; 5 M: 11.5 s,
-#: 0.71 GB; 10 M: 25.6 s, 1.34 GB (about 2.5 s and 0.13 GB per million samples). 5 M keeps
-#: a request under about 15 s and the worker under 1 GB, and more samples buy almost
-#: nothing: from 2 M to 5 M the hull volume grows by 0.04 % (5 M to 10 M: 0.02 %), the reach
-#: and the ellipsoid not at all (the boundary grid holds the extremes); only the voxel
-#: estimate keeps growing with the density (0.9 %, then 0.5 %).
-SAMPLES_MAX = 5_000_000
-
-#: Defaults of the ``workspace.*`` parameters, with descriptions (units) and ranges.
-WORKSPACE_SPEC: Dict[str, Tuple[Any, str, Optional[float], Optional[float]]] = {
-    'workspace.samples': (200_000, 'uniform random samples of the actuator box, at most '
-                                   f'{SAMPLES_MAX} (5 M: about 13 s and 0.7 GB in the worker '
-                                   'process)', 1, SAMPLES_MAX),
-    'workspace.seed': (0, 'seed of the sampling RNG (numpy PCG64)', 0, 2 ** 63 - 1),
-    'workspace.voxel_size': (0.002, 'voxel edge of the occupancy volume estimate [m]',
-                             1e-5, 1.0),
-    'workspace.boundary_grid': (9, 'grid points per edge on each face of the actuator box: '
-                                   '0 (none) or 2..64', 0, 64),
-    'workspace.length_source': ('motor_limits', 'motor_limits: cable ranges from '
-                                'actuation.angle_min/max through the spool mapping; '
-                                'cable_ranges: workspace.cable_length_min/max', None, None),
-    'workspace.cable_length_min': ([0.065, 0.065, 0.065],
-                                   'lower cable length per cable for cable_ranges [m], > 0',
-                                   None, None),
-    'workspace.cable_length_max': ([0.105, 0.105, 0.105],
-                                   'upper cable length per cable for cable_ranges [m], '
-                                   '>= cable_length_min', None, None),
-    'workspace.cloud_max_points': (50_000, 'most tip points published on workspace/points',
-                                   1, 10_000_000),
-    'workspace.compute_on_start': (True, 'compute once at start-up (and publish the cloud)',
-                                   None, None),
-}
-WORKSPACE_DEFAULTS = {name: spec[0] for name, spec in WORKSPACE_SPEC.items()}
+#: Defaults of the ``workspace.*`` parameters, from the spec.
+WORKSPACE_DEFAULTS = WORKSPACE.defaults()
 #: The spool parameters the box depends on (declared by the nodes that need them).
 SPOOL_PARAMS = ('spool_radius', 'winding_sign', 'rest_length', 'zero_angle', 'angle_min',
                 'angle_max')
@@ -162,9 +132,8 @@ def cable_length_box(params: Mapping[str, Any], n_cables: int
         Naming the parameter, its value and what is allowed. The spool mapping is checked
         whatever the source (it is the robot's), its motor count only for ``motor_limits``.
     """
-    from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
     p = dict(WORKSPACE_DEFAULTS)
-    p.update({f'actuation.{k}': ACTUATION_DEFAULTS[k] for k in SPOOL_PARAMS})
+    p.update({f'actuation.{k}': ACTUATION[f'actuation.{k}'].value for k in SPOOL_PARAMS})
     p.update(params)
     source = p['workspace.length_source']
     if source not in ('motor_limits', 'cable_ranges'):
@@ -215,9 +184,12 @@ def prepare(params: Mapping[str, Any]) -> WorkspaceSetup:
     model = RobotModel.from_params(p)
     n = model.geometry.n_cables
     lo, hi, source = cable_length_box(p, n)
-    samples = _integer(p, 'workspace.samples', 1, SAMPLES_MAX,
-                       f'an integer in 1..{SAMPLES_MAX} (see SAMPLES_MAX: time and memory)')
-    seed = _integer(p, 'workspace.seed', 0, 2 ** 63 - 1, 'an integer >= 0')
+    spec = WORKSPACE['workspace.samples']
+    samples = _integer(p, spec.name, spec.minimum, spec.maximum,
+                       f'an integer in {spec.minimum}..{spec.maximum} (see SAMPLES_MAX: time '
+                       'and memory)')
+    spec = WORKSPACE['workspace.seed']
+    seed = _integer(p, spec.name, spec.minimum, spec.maximum, f'an integer >= {spec.minimum}')
     try:
         voxel = float(p['workspace.voxel_size'])
     except (TypeError, ValueError):

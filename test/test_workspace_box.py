@@ -6,8 +6,8 @@ import pytest
 from cdsm_ros.cli import main
 from cdsm_ros.kinematics.workspace import boundary_point_count, check_boundary_grid
 from cdsm_ros.kinematics.workspace import sample_actuator_box
-from cdsm_ros.workspace_setup import cable_length_box, compute_from_params, prepare
-from cdsm_ros.workspace_setup import SAMPLES_MAX
+from cdsm_ros.workspace_box import cable_length_box, compute_from_params, prepare
+from cdsm_ros.workspace_box import SAMPLES_MAX
 
 TWO_SECTIONS = {'robot.section_count': 2, 'robot.cable_offset': [0.02, 0.02],
                 'robot.cable_angles': [1.5708, 3.6652, 5.7596] * 2,

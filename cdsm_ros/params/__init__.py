@@ -1,0 +1,30 @@
+"""Parameters: one spec per namespace, and the params-file reader (no rclpy).
+
+Modules
+-------
+spec
+    :class:`Param` (one parameter: type, default, unit, description, range, read-only,
+    array length rule) and :class:`Spec` (the ordered table of one namespace).
+robot, actuation, workspace, nodes
+    The tables: :data:`ROBOT` (``robot.*``), :data:`ACTUATION` (``actuation.*``),
+    :data:`WORKSPACE` (``workspace.*``), and the nodes' own: :data:`FRAMES`,
+    :data:`ACTUATOR_NODE`, :data:`WORKSPACE_NODE`, :data:`TRIAL_RUNNER`, :data:`RECORDER`;
+    :data:`NODES` says which tables each node declares from.
+docs
+    The README's parameter tables (``python -m cdsm_ros.params --markdown``, ``--readme``).
+file, yaml
+    ROS 2 params files read without ROS; YAML read as rcl reads it.
+
+A new parameter is one :class:`Param` line in its table (and its value in config/*.yaml);
+the nodes declare it, ``--help`` and the README show it, and the library takes its default.
+"""
+
+from cdsm_ros.params.actuation import ACTUATION
+from cdsm_ros.params.nodes import ACTUATOR_NODE, FRAMES, NODES, RECORDER, SPECS
+from cdsm_ros.params.nodes import TRIAL_RUNNER, WORKSPACE_NODE
+from cdsm_ros.params.robot import ROBOT
+from cdsm_ros.params.spec import Param, Spec
+from cdsm_ros.params.workspace import WORKSPACE
+
+__all__ = ['ACTUATION', 'ACTUATOR_NODE', 'FRAMES', 'NODES', 'Param', 'RECORDER', 'ROBOT',
+           'SPECS', 'Spec', 'TRIAL_RUNNER', 'WORKSPACE', 'WORKSPACE_NODE']
