@@ -11,6 +11,10 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
+# Type-checked in `make lint` (setup.cfg [mypy]): the libraries, which do not import rclpy.
+MYPY_PATHS := cdsm_ros/kinematics cdsm_ros/actuation cdsm_ros/trials cdsm_ros/report \
+	cdsm_ros/recording cdsm_ros/params $(wildcard cdsm_ros/*.py)
+
 .PHONY: setup run test lint pytest colcon-check bench soak clean help
 help:
 	@echo 'make run    set up, then run the suite on the simulated CAN bus (paper Table 1)'
@@ -30,6 +34,7 @@ test: lint pytest colcon-check
 lint: setup
 	$(PY) -m flake8 cdsm_ros test bench tools launch setup.py
 	$(PY) -m pydocstyle cdsm_ros test bench tools launch setup.py
+	$(PY) -m mypy $(MYPY_PATHS)
 	@if command -v xmllint >/dev/null; then xmllint --noout package.xml \
 		&& echo 'xmllint: package.xml well-formed'; \
 		else echo 'xmllint not installed: skipped (apt-get install libxml2-utils)'; fi

@@ -24,7 +24,8 @@ import enum
 import logging
 import threading
 import time
-from typing import Callable, Deque, Dict, List, Optional, Sequence, Tuple
+from types import EllipsisType
+from typing import Callable, Deque, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -247,7 +248,7 @@ class MotorController:
         """
         return self._judge(now, expect=None, states=states)
 
-    def _judge(self, now: float, expect: object = ...,
+    def _judge(self, now: float, expect: Union[Optional[bool], EllipsisType] = ...,
                states: Optional[Sequence[MotorState]] = None) -> List[DriveFault]:
         proto = self.bus.protocol
         return judge(self.bus.states() if states is None else states, self._names, now=now,

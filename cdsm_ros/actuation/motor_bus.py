@@ -14,7 +14,7 @@ import logging
 import math
 import threading
 import time
-from typing import Callable, Dict, Iterable, List, Optional, Sequence, Union
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Union
 
 import can
 import numpy as np
@@ -452,7 +452,7 @@ class MotorBus:
         self._apply(fb, now)
 
     def _apply(self, fb: Feedback, now: float) -> None:
-        changes = {'stamp': now}
+        changes: Dict[str, Any] = {'stamp': now}
         if fb.position is not None or fb.velocity is not None:
             if not (math.isfinite(fb.position or 0.0) and math.isfinite(fb.velocity or 0.0)):
                 with self._lock:

@@ -383,6 +383,7 @@ class MotorSimulator:
         # Drive -> host frames of other drives and Set_Input_Vel are ignored: position only.
 
     def _reply(self, m: SimMotor, cmd: int, now: float) -> None:
+        frame: odrive.Frame
         if cmd == Cmd.GET_ENCODER_ESTIMATES:
             frame = odrive.EncoderEstimates(m.position, m.velocity)
         elif cmd == Cmd.HEARTBEAT:

@@ -108,9 +108,18 @@ class SpoolMapping:
         for key, default in (('length_min', ends.min(axis=0)), ('length_max', ends.max(axis=0))):
             value = getattr(self, key)
             object.__setattr__(self, key, default if value is None else _vector(key, value, n))
-        if np.any(self.length_min >= self.length_max):
-            raise ConfigError(f'length_min must be < length_max, got {self.length_min.tolist()}'
-                              f' and {self.length_max.tolist()}')
+        length_min, length_max = self.length_limits
+        if np.any(length_min >= length_max):
+            raise ConfigError(f'length_min must be < length_max, got {length_min.tolist()}'
+                              f' and {length_max.tolist()}')
+
+    @property
+    def length_limits(self) -> Tuple[np.ndarray, np.ndarray]:
+        """The configured ``(length_min, length_max)`` [m], each (n_motors,)."""
+        lo, hi = self.length_min, self.length_max
+        if lo is None or hi is None:      # None only as arguments: __post_init__ sets both
+            raise AssertionError('SpoolMapping.length_min/length_max not set')
+        return lo, hi
 
     @property
     def n_motors(self) -> int:
@@ -169,15 +178,15 @@ class SpoolMapping:
         mapping (after a :meth:`rezeroed` the two differ).
         """
         ends = self.angles_to_lengths(np.stack([self.angle_min, self.angle_max]))
-        return (np.maximum(ends.min(axis=0), self.length_min),
-                np.minimum(ends.max(axis=0), self.length_max))
+        length_min, length_max = self.length_limits
+        return np.maximum(ends.min(axis=0), length_min), np.minimum(ends.max(axis=0), length_max)
 
     def angle_range(self) -> Tuple[np.ndarray, np.ndarray]:
         """Lowest and highest motor angle a command may ask for, each (n_motors,) [rad].
 
         The angle limits, cut to the angles of the configured length range.
         """
-        ends = self.lengths_to_angles(np.stack([self.length_min, self.length_max]))
+        ends = self.lengths_to_angles(np.stack(self.length_limits))
         return (np.maximum(ends.min(axis=0), self.angle_min),
                 np.minimum(ends.max(axis=0), self.angle_max))
 
@@ -224,10 +233,11 @@ class SpoolMapping:
 
     def _cut_note(self, i: int) -> str:
         lo, hi = self.angle_range()
+        length_min, length_max = self.length_limits
         if lo[i] > self.angle_min[i] or hi[i] < self.angle_max[i]:
             return (f' (angle limits [{self.angle_min[i]:.6g}, {self.angle_max[i]:.6g}] rad cut '
-                    f'to the configured cable lengths [{self.length_min[i]:.6g}, '
-                    f'{self.length_max[i]:.6g}] m)')
+                    f'to the configured cable lengths [{length_min[i]:.6g}, '
+                    f'{length_max[i]:.6g}] m)')
         return ''
 
     def check_lengths(self, lengths) -> np.ndarray:
@@ -291,11 +301,12 @@ class SpoolMapping:
             i = int(bad[0])
             now = float(self.angles_to_lengths(theta)[i])
             value, low, high = apart(theta[i], lo[i], hi[i])
+            length_min, length_max = self.length_limits
             raise LimitError(
                 f'{self.names[i]} is at {value} rad (cable {now:.6g} m), outside the '
                 f'allowed [{low}, {high}] rad (angle limits '
                 f'[{self.angle_min[i]:.6g}, {self.angle_max[i]:.6g}] rad, cable lengths '
-                f'[{self.length_min[i]:.6g}, {self.length_max[i]:.6g}] m): move it back '
+                f'[{length_min[i]:.6g}, {length_max[i]:.6g}] m): move it back '
                 'inside before zeroing')
         return SpoolMapping(
             radius=self.radius, winding_sign=self.winding_sign, rest_length=self.rest_length,

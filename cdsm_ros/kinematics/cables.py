@@ -27,7 +27,7 @@ Cable lengths are section-major: cables 0..2 end on section 1, 3..5 on section 2
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence, Tuple
 
 import numpy as np
@@ -76,6 +76,8 @@ class CableGeometry:
 
     cable_offset: np.ndarray
     cable_angles: np.ndarray
+    #: Per section, (l, a, b) of the section's three cable pieces, (n_sections, 3, 3).
+    _solve: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         offset = np.asarray(self.cable_offset, dtype=float).reshape(-1)

@@ -124,7 +124,7 @@ def check_length_scale(lengths, cable_offset, length_range: Optional[Tuple] = No
         lo = float(np.min(length_range[0]))
         hi = float(np.max(length_range[1]))
 
-        def plausible(metres: np.ndarray, _factor: float) -> bool:
+        def plausible(metres: np.ndarray, factor: float) -> bool:    # factor: unused here
             return bool(lo / RANGE_FACTOR <= metres.min() and metres.max() <= hi * RANGE_FACTOR)
     else:
         def plausible(metres: np.ndarray, factor: float) -> bool:

@@ -7,7 +7,7 @@ straight-backbone point (0, 0, l); its "Tip position" column is that straight po
 
 from __future__ import annotations
 
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -28,7 +28,7 @@ PAPER_MEAN_ERROR_MM = 21.01
 PAPER_CABLE_OFFSET = 0.020
 
 
-def table_1(model: RobotModel = None) -> List[Dict[str, object]]:
+def table_1(model: Optional[RobotModel] = None) -> List[Dict[str, object]]:
     """Reproduce Table 1: per cable set, the PCC tip and its distance from (0, 0, l).
 
     Parameters

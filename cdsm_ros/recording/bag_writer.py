@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Dict, Optional, Sequence, TYPE_CHECKING, Union
+from typing import Dict, Final, Optional, Sequence, TYPE_CHECKING, Union
 
 from rosbags.interfaces import Connection, Qos, QosDurability, QosHistory, QosLiveliness
 from rosbags.interfaces import QosReliability, QosTime
@@ -40,7 +40,7 @@ if TYPE_CHECKING:
 _log = logging.getLogger(__name__)
 
 #: rosbag2 metadata version of ROS 2 Jazzy.
-VERSION = 9
+VERSION: Final = 9
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 EXTENSIONS = {'mcap': '.mcap', 'sqlite3': '.db3'}
 

@@ -16,9 +16,9 @@ import os
 from pathlib import Path
 import re
 import sqlite3
-from typing import Any, List, Optional, Tuple
+from typing import Any, cast, List, Optional, Tuple
 
-from rosbags.interfaces import Connection, Qos
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos
 from rosbags.rosbag2 import Writer
 
 #: The rosbags releases whose internals this module knows: ``[FIRST, BELOW)``.
@@ -119,7 +119,7 @@ class RosbagsStorage:
         self.kind = kind
         # Any: the attributes used below belong to rosbags' McapWriter / Sqlite3Writer, not
         # to the StorageWriter protocol that types Writer.storage.
-        self.storage: Any = writer.storage
+        self.storage = cast(Any, writer.storage)
         original_close = self.storage.close
 
         def close(version: int, metadata: str) -> None:
@@ -178,13 +178,14 @@ class RosbagsStorage:
         # rosbags' McapWriter.add_connection, with rosbag2's second channel metadata key.
         from rosbags.rosbag2.storage_mcap import Channel, write_channel, write_string
         storage = self.storage
+        ext = connection.ext
+        fmt = ext.serialization_format if isinstance(ext, ConnectionExtRosbag2) else 'cdr'
         meta = BytesIO()
         for key, value in (('offered_qos_profiles', offered_qos_profiles),
                            ('topic_type_hash', connection.digest or '')):
             write_string(meta, key)
             write_string(meta, value)
         storage.channels.append(Channel(
-            connection.id, connection.msgtype, connection.topic,
-            connection.ext.serialization_format, meta.getvalue()))
+            connection.id, connection.msgtype, connection.topic, fmt, meta.getvalue()))
         storage.channel_stats[connection.id] = 0
         write_channel(storage.chunk.bio, storage.channels[-1], storage.schemas)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import json
 import logging
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Union
 
 import numpy as np
 
@@ -82,6 +82,7 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
     cmds = commands(named, limits)
     track, track_series = tracking(named, cmds, limits)
     planned = schedule_holds(bag)
+    labels: List[Optional[str]]
     if planned is not None:
         windows = [w[:3] for w in planned]
         labels = [w[3] for w in planned]

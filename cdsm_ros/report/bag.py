@@ -144,9 +144,9 @@ def read_bag(path: Union[str, Path]) -> BagData:
     recover_hint = (f'recover it with "cdsm record --recover {path}" (a complete copy '
                     f'{path}_recovered) or "ros2 bag reindex {path}"')
     if not (path / 'metadata.yaml').is_file():
-        storage = sorted(p.name for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
-        hint = (f' but has storage file(s) {storage}: a recording that did not close; '
-                + recover_hint if storage else '')
+        left = sorted(p.name for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
+        hint = (f' but has storage file(s) {left}: a recording that did not close; '
+                + recover_hint if left else '')
         raise ValueError(f'bag {path} has no metadata.yaml{hint}')
     meta = _metadata(path)
     storage = str(meta['storage_identifier'])

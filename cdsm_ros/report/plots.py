@@ -82,9 +82,9 @@ def over_time(path: Path, title: str, unit: str, names: Sequence[str],
     colors = matplotlib.rcParams['axes.prop_cycle'].by_key()['color']
     for i, name in enumerate(names):
         c = colors[i % len(colors)]
-        if measured is not None:
+        if measured is not None and t_meas is not None:
             ax.plot(t_meas, measured[:, i] * scale, color=c, lw=1.3, label=f'{name} measured')
-        if commanded is not None:
+        if commanded is not None and t_cmd is not None:
             ax.step(t_cmd, commanded[:, i] * scale, where='post', color=c, ls='--', lw=1.0,
                     label=f'{name} commanded')
     ax.set_xlabel('time [s]')
@@ -135,8 +135,8 @@ def backbone_shapes(path: Path, shapes: List[np.ndarray], labels: List[str],
     side = fig.add_subplot(1, 2, 2)
     pts = np.concatenate(list(shapes) + [np.zeros((1, 3))]) * MM
     colors = distinct_colors(len(shapes))
-    numbers = list(numbers) if numbers is not None else [None] * len(shapes)
-    for shape, label, color, number in zip(shapes, labels, colors, numbers):
+    tags: List[Optional[str]] = list(numbers) if numbers is not None else [None] * len(shapes)
+    for shape, label, color, number in zip(shapes, labels, colors, tags):
         s = shape * MM
         ax.plot(s[:, 0], s[:, 1], s[:, 2], lw=2.5, label=label, color=color)
         ax.scatter(*s[-1], color=color, s=15)

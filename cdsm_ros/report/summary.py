@@ -151,16 +151,16 @@ def tip_positions(tables: Dict[str, Table],
     if cables is not None and len(cables):
         q = cables.matrix('position.', list(limits.model.cable_names))
         ok = np.all(np.isfinite(q) & (q > 0), axis=1)
-        t, xyz = [], []
+        times, tips = [], []
         for ti, qi in zip(cables.columns['time'][ok], q[ok]):
             try:
                 tip = limits.model.forward(qi, backbone=False).tip
             except ValueError:
                 continue
-            t.append(ti)
-            xyz.append(tip[:3, 3])
-        if t:
-            return np.asarray(t), np.asarray(xyz), f'model tip from {CABLE_LENGTHS}'
+            times.append(ti)
+            tips.append(tip[:3, 3])
+        if times:
+            return np.asarray(times), np.asarray(tips), f'model tip from {CABLE_LENGTHS}'
     return None, None, 'none'
 
 
@@ -261,13 +261,15 @@ def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLi
     path_topic = bag.find(BACKBONE)
     cables = tables.get(CABLE_LENGTHS)
     names = list(limits.model.cable_names)
-    q_all = cables.matrix('position.', names) if cables is not None and len(cables) else None
+    q_all, t_cables = None, None
+    if cables is not None and len(cables):
+        q_all, t_cables = cables.matrix('position.', names), cables.columns['time']
     out = []
     for t0, t1, _ in windows:
         entry: Dict[str, Any] = {'begin': t0, 'end': t1, 'lengths': None, 'backbone': None,
                                  'source': None}
-        if q_all is not None:
-            t = cables.columns['time']
+        if q_all is not None and t_cables is not None:
+            t = t_cables
             inside = np.flatnonzero((t >= t0) & (t <= t1))
             if inside.size:
                 q = q_all[inside[-1]]

@@ -185,7 +185,7 @@ def _range_or_max(where: _Where, field: str, value: Any, scale: float, unit: str
     if pair and (not isinstance(value, (list, tuple)) or len(value) != 2):
         raise where.fail(field, value, f'[from, to] in {unit}'
                          + (" (to may be 'max')" if allow_max else ''))
-    out = []
+    out: List[Union[float, str]] = []
     for i, item in enumerate(items):
         if item == 'max' and allow_max and i == len(items) - 1:
             out.append('max')

@@ -13,6 +13,7 @@ import importlib
 from typing import Callable, Dict, List, Optional, Protocol, runtime_checkable, Sequence
 
 import can
+from can.typechecking import CanFilter
 
 from cdsm_ros.actuation.errors import ConfigError
 
@@ -57,7 +58,7 @@ class MotorProtocol(Protocol):
 
     name: str
 
-    def can_filters(self, node_ids: Sequence[int]) -> List[dict]:
+    def can_filters(self, node_ids: Sequence[int]) -> List[CanFilter]:
         """python-can filters that pass the frames of ``node_ids`` only."""
 
     def node_of(self, msg: can.Message) -> Optional[int]:

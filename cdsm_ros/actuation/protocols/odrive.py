@@ -17,6 +17,7 @@ from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence, Tu
     Union
 
 import can
+from can.typechecking import CanFilter
 
 from cdsm_ros.actuation.errors import ProtocolError
 from cdsm_ros.actuation.protocols import Feedback
@@ -396,7 +397,7 @@ def describe_error(code: int) -> str:
     """``'ESTOP_REQUESTED|DRV_FAULT'``-style names of the set bits (``'NONE'`` for 0)."""
     if not code:
         return 'NONE'
-    names = [flag.name for flag in ODriveError if flag and code & flag]
+    names = [name for name, flag in ODriveError.__members__.items() if flag and code & flag]
     unknown = code & ~sum(int(f) for f in ODriveError)
     if unknown:
         names.append(f'0x{unknown:X}')
@@ -426,7 +427,7 @@ class OdriveCanSimple:
     def __init__(self, input_mode: int = InputMode.PASSTHROUGH):
         self.input_mode = InputMode(input_mode)
 
-    def can_filters(self, node_ids: Sequence[int]) -> List[dict]:
+    def can_filters(self, node_ids: Sequence[int]) -> List[CanFilter]:
         return [{'can_id': arbitration_id(n, 0), 'can_mask': MAX_NODE_ID << 5,
                  'extended': False} for n in node_ids]
 
