@@ -18,7 +18,7 @@ import pytest
 from ros_harness import overrides
 
 from cdsm_ros.ros import actuator_node, bringup, kinematics_node, motor_sim_node
-from cdsm_ros.ros import trial_runner, workspace_node
+from cdsm_ros.ros import recorder, trial_runner, workspace_node
 from cdsm_ros.ros.node_support import command_line, declare
 
 BIN = Path(sys.prefix) / 'lib' / 'cdsm_ros'
@@ -33,7 +33,7 @@ WHAT = {
     'workspace_node': '~/compute',
     'bringup': 'parameters of workspace_node',
     'trial_runner': "trial_file = ''",
-    'recorder': 'rosbag2 bag',
+    'recorder': 'flush_period = 1.0',
 }
 
 
@@ -141,4 +141,7 @@ def test_help_tables_are_what_the_nodes_declare(ros, tmp_path):
     runner = ros.add(trial_runner.TrialRunner(context=ros.context,
                                               parameter_overrides=overrides(trial)))
     same(declared(runner), expected(ros, trial_runner.HELP_PARAMETERS['trial_runner']), trial)
+    bag = {'output': str(tmp_path / 'bag')}          # the constructor's: the node's default
+    rec = ros.add(recorder.Recorder(bag['output'], context=ros.context))
+    same(declared(rec), expected(ros, recorder.HELP_PARAMETERS['recorder']), bag)
     assert list(bringup.HELP_PARAMETERS) == list(bringup.NODE_NAMES)

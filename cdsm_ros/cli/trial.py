@@ -8,13 +8,16 @@ import time
 from typing import Optional, TextIO
 
 from cdsm_ros.cli.common import add_params_argument, finite_float, read_params
+from cdsm_ros.params import RECORDER, TRIAL_RUNNER
 from cdsm_ros.recording.bag_writer import STORAGES
 from cdsm_ros.trials import load_trial, Schedule, TrialLimits
 
-
-#: Ranges of the trial runner's publish_rate [Hz] and start_timeout [s] parameters.
-MAX_RATE = 1000.0
-MAX_TIMEOUT = 3600.0
+#: The trial runner's parameters that --rate, --timeout and --actuator set.
+RATE, TIMEOUT = TRIAL_RUNNER['publish_rate'], TRIAL_RUNNER['start_timeout']
+ACTUATOR = TRIAL_RUNNER['actuator_name']
+#: Upper ends of those parameters' ranges [Hz], [s] (the options take (0, max]).
+MAX_RATE = RATE.maximum
+MAX_TIMEOUT = TIMEOUT.maximum
 #: Longest wait for the recorder to have every published setpoint [s].
 RECORD_DRAIN_TIMEOUT = 5.0
 
@@ -32,16 +35,18 @@ def add_parser(sub) -> None:
     add_params_argument(p)
     p.add_argument('--record', metavar='DIR',
                    help="record the suite's topics while playing into this new bag")
-    p.add_argument('--storage', choices=sorted(STORAGES), default='mcap',
-                   help='bag storage with --record (default: mcap)')
-    p.add_argument('--rate', type=finite_float, default=50.0, metavar='HZ',
-                   help=f'setpoint publish rate, in (0, {MAX_RATE:g}] (default: 50)')
-    p.add_argument('--timeout', type=finite_float, default=10.0, metavar='S',
+    storage = RECORDER['storage'].default
+    p.add_argument('--storage', choices=sorted(STORAGES), default=storage,
+                   help=f'bag storage with --record (default: {storage})')
+    p.add_argument('--rate', type=finite_float, default=RATE.default, metavar='HZ',
+                   help=f'setpoint publish rate, in (0, {MAX_RATE:g}] (default: '
+                        f'{RATE.default:g})')
+    p.add_argument('--timeout', type=finite_float, default=TIMEOUT.default, metavar='S',
                    help='longest wait for the actuator to subscribe, in (0, '
-                        f'{MAX_TIMEOUT:g}] (default: 10)')
-    p.add_argument('--actuator', default='actuator_node', metavar='NAME',
+                        f'{MAX_TIMEOUT:g}] (default: {TIMEOUT.default:g})')
+    p.add_argument('--actuator', default=ACTUATOR.default, metavar='NAME',
                    help='node name of the actuator whose /diagnostics say whether it accepts '
-                        'commands (default: actuator_node)')
+                        f'commands (default: {ACTUATOR.default})')
     p.add_argument('--check', action='store_true',
                    help='only validate the trial and print its steps; start nothing')
     p.set_defaults(run=run, orderly_stop=True)   # StopRequest: Ctrl-C stops it in order

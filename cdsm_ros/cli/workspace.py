@@ -7,7 +7,11 @@ from pathlib import Path
 import sys
 
 from cdsm_ros.cli.common import add_params_argument, print_json, read_params
+from cdsm_ros.params import WORKSPACE
 from cdsm_ros.workspace_box import compute_from_params
+
+#: The parameters --samples and --seed set.
+SAMPLES, SEED = WORKSPACE['workspace.samples'], WORKSPACE['workspace.seed']
 
 
 def add_parser(sub) -> None:
@@ -20,7 +24,8 @@ def add_parser(sub) -> None:
                     'units) - the same as the ~/compute service of workspace_node.')
     add_params_argument(p)
     p.add_argument('--samples', type=int, metavar='N',
-                   help='uniform random samples (default: workspace.samples, 200000)')
+                   help='uniform random samples, at most '
+                        f'{SAMPLES.maximum} (default: workspace.samples, {SAMPLES.default})')
     p.add_argument('--seed', type=int, metavar='S', help='RNG seed (default: workspace.seed)')
     p.add_argument('--plot', metavar='FILE.png',
                    help="also draw the points and the ellipsoid (like the paper's fig. 9)")
@@ -30,13 +35,15 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Compute, print the JSON, optionally plot."""
     params = read_params(args.params)
+    # The upper ends are checked with the params file's values (prepare, as the node does).
     if args.samples is not None:
-        if args.samples < 1:
-            raise ValueError(f'--samples {args.samples} is not allowed: it must be >= 1')
+        if args.samples < SAMPLES.minimum:
+            raise ValueError(f'--samples {args.samples} is not allowed: it must be >= '
+                             f'{SAMPLES.minimum}')
         params['workspace.samples'] = args.samples
     if args.seed is not None:
-        if args.seed < 0:
-            raise ValueError(f'--seed {args.seed} is not allowed: it must be >= 0')
+        if args.seed < SEED.minimum:
+            raise ValueError(f'--seed {args.seed} is not allowed: it must be >= {SEED.minimum}')
         params['workspace.seed'] = args.seed
     if args.plot and not args.plot.lower().endswith('.png'):
         raise ValueError(f'--plot {args.plot!r}: the plot is written as PNG, name it *.png')

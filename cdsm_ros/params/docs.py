@@ -29,8 +29,10 @@ def show(value: Any) -> str:
 
 
 def _cell(text: str) -> str:
-    # A pipe would end the cell; '<k>' would be read as an HTML tag and vanish.
-    return text.replace('|', '\\|').replace('<', '\\<')
+    # A pipe would end the cell (inside a code span too, in a table); outside code spans
+    # '<k>' would be read as an HTML tag and vanish (inside one a backslash would show).
+    parts = text.replace('|', '\\|').split('`')
+    return '`'.join(p if i % 2 else p.replace('<', '\\<') for i, p in enumerate(parts))
 
 
 def _range(param: Param) -> str:
