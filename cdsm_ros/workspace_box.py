@@ -61,10 +61,11 @@ class WorkspaceSetup:
     boundary_grid: int
 
 
-def _integer(p: Mapping[str, Any], name: str, lo: int, hi: int, allowed: str) -> int:
+def _integer(p: Mapping[str, Any], name: str, allowed: str) -> int:
+    """Return ``p[name]`` if it is an integer in its spec's range, else raise ValueError."""
     value = p[name]
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
-            or not lo <= value <= hi:
+            or not WORKSPACE[name].in_range(value):
         raise ValueError(f'{name} = {value!r} is not allowed: {allowed}')
     return int(value)
 
@@ -185,11 +186,10 @@ def prepare(params: Mapping[str, Any]) -> WorkspaceSetup:
     n = model.geometry.n_cables
     lo, hi, source = cable_length_box(p, n)
     spec = WORKSPACE['workspace.samples']
-    samples = _integer(p, spec.name, spec.minimum, spec.maximum,
-                       f'an integer in {spec.minimum}..{spec.maximum} (see SAMPLES_MAX: time '
-                       'and memory)')
+    samples = _integer(p, spec.name, f'an integer in {spec.minimum}..{spec.maximum} (see '
+                                     'SAMPLES_MAX: time and memory)')
     spec = WORKSPACE['workspace.seed']
-    seed = _integer(p, spec.name, spec.minimum, spec.maximum, f'an integer >= {spec.minimum}')
+    seed = _integer(p, spec.name, f'an integer >= {spec.minimum}')
     try:
         voxel = float(p['workspace.voxel_size'])
     except (TypeError, ValueError):
@@ -202,7 +202,7 @@ def prepare(params: Mapping[str, Any]) -> WorkspaceSetup:
         raise ValueError(f'workspace.boundary_grid = {grid!r} is not allowed: 0 (no boundary '
                          'grid) or an integer >= 2')
     try:
-        check_boundary_grid(grid, n, limit=SAMPLES_MAX)
+        check_boundary_grid(int(grid), n, limit=SAMPLES_MAX)
     except ValueError as exc:
         raise ValueError(f'workspace.{exc}') from None
     return WorkspaceSetup(model, lo, hi, source, samples, seed, voxel, int(grid))

@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import numbers
-from typing import Any, Callable, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence
-from typing import Tuple
+from typing import Any, Callable, cast, Dict, Iterable, Iterator, List, Mapping, Optional
+from typing import Sequence, Tuple, Type
 
 #: Element types by name: a parameter's ``type`` is one of these, or one followed by ``[]``.
 TYPES = {'bool': bool, 'int': int, 'float': float, 'str': str}
@@ -101,7 +101,7 @@ class Param:
         return self.type.endswith('[]')
 
     @property
-    def element_type(self) -> type:
+    def element_type(self) -> Type[Any]:
         """Python type of the value (of each element for an array)."""
         return TYPES[self.type[:-2] if self.is_array else self.type]
 
@@ -129,14 +129,19 @@ class Param:
         if not self.has_range:
             return True
         values = value if isinstance(value, (list, tuple)) else (value,)
-        lo = -math.inf if self.minimum is None else self.minimum
-        hi = math.inf if self.maximum is None else self.maximum
+        lo, hi = self.bounds()
         for v in values:
             if isinstance(v, bool) or not isinstance(v, numbers.Real):
                 continue
-            if not (math.isfinite(v) and lo <= v <= hi):
+            x = cast(float, v)          # an int stays one: 2 ** 63 - 1 is no float
+            if not (math.isfinite(x) and lo <= x <= hi):
                 return False
         return True
+
+    def bounds(self) -> Tuple[float, float]:
+        """Return ``(minimum, maximum)``, ``-inf``/``inf`` for a missing end."""
+        return (-math.inf if self.minimum is None else self.minimum,
+                math.inf if self.maximum is None else self.maximum)
 
     def range_text(self) -> str:
         """Return the range as ``[lo, hi]`` (``-inf``/``inf`` for a missing end), or ''."""
