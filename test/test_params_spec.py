@@ -9,6 +9,8 @@ are the rendered specs.
 from dataclasses import fields
 from pathlib import Path
 import re
+import subprocess
+import sys
 import uuid
 
 from conftest import DEFAULT_PARAMS, REPO
@@ -217,3 +219,16 @@ def test_spec_lookups():
     defaults['robot.cable_offset'].append(1.0)        # a copy: the table stays as it is
     assert ROBOT['robot.cable_offset'].default == (0.02,)
     assert Path(DEFAULT_PARAMS).is_file()
+
+
+def test_an_integer_range_end_is_exact():
+    seed = WORKSPACE['workspace.seed']
+    assert seed.in_range(2 ** 63 - 1) and not seed.in_range(2 ** 63)    # no float rounding
+    assert not seed.in_range(-1) and not ROBOT['robot.cable_offset'].in_range([0.02, 2.0])
+
+
+def test_the_params_package_loads_without_rclpy():
+    """A library: ``cdsm`` and the specs' users need no ROS (a fresh interpreter checks)."""
+    code = ('import sys, cdsm_ros.params, cdsm_ros.params.docs, cdsm_ros.params.file; '
+            'sys.exit(any(m == "rclpy" or m.startswith("rclpy.") for m in sys.modules))')
+    assert subprocess.run([sys.executable, '-c', code], cwd=REPO).returncode == 0
