@@ -27,9 +27,10 @@ it (:meth:`WorkspaceWorker.close`); on Linux it also gets SIGKILL if the node di
 What comes back, pickled through the worker's stdout: :class:`Progress` at most once per
 quarter of the samples, then one :class:`Outcome`, either the statistics (exactly those of
 the in-process library call), the published subset of the tip points, the hull faces and
-the markers as serialized CDR (:mod:`cdsm_ros.workspace_markers`), or an error text for any
-exception (not only ValueError), or for a worker that died without answering (with its exit
-code or signal).
+the markers as serialized CDR (:mod:`cdsm_ros.workspace_markers`), or an error text: for
+any exception of the computation or of the worker's start (its type and message; a
+ValueError's message alone), for an answer this process cannot read, or for a worker that
+died without answering (with its exit code or signal).
 
 No rclpy here: only :mod:`cdsm_ros.ros` imports it.
 """
@@ -143,12 +144,23 @@ class QuartileProgress:
             self._sink(done, total)
 
 
-def describe(exc: BaseException) -> str:
-    """One line for an exception: ValueError texts as they are, others with their type."""
-    if isinstance(exc, ValueError):
+def _message(exc: BaseException) -> str:
+    try:
         return str(exc)
-    text = str(exc) or 'no message'
-    return f'the workspace computation failed: {type(exc).__name__}: {text}'
+    except BaseException:   # noqa: B902 - its __str__ raised: the failure is answered anyway
+        return ''
+
+
+def name_exception(exc: BaseException) -> str:
+    """``'Type: message'`` of any exception (``'no message'`` when it has none); never raises."""
+    return f'{type(exc).__name__}: {_message(exc) or "no message"}'
+
+
+def describe(exc: BaseException) -> str:
+    """One line for any exception: ValueError texts as they are, others with their type."""
+    if isinstance(exc, ValueError) and _message(exc):
+        return _message(exc)
+    return f'the workspace computation failed: {name_exception(exc)}'
 
 
 def _peak_rss() -> int:
@@ -191,6 +203,7 @@ def serve(jobs: BinaryIO, replies: BinaryIO) -> None:
         replies.flush()
 
     try:
+        import scipy.spatial  # noqa: F401 - imported before the clock of the computation starts
         for entry in pickle.load(jobs):
             if entry not in sys.path:
                 sys.path.append(entry)
@@ -200,7 +213,7 @@ def serve(jobs: BinaryIO, replies: BinaryIO) -> None:
     try:
         send(reply + (_peak_rss(),))
     except BaseException as exc:    # noqa: B902 - e.g. a result that cannot be pickled
-        send(('error', f'the workspace result could not be sent back: {describe(exc)}',
+        send(('error', f'the workspace result could not be sent back: {name_exception(exc)}',
               _peak_rss()))
 
 
@@ -212,7 +225,6 @@ def main() -> int:
     """
     _die_with_parent()
     os.nice(WORKER_NICE)
-    import scipy.spatial  # noqa: F401 - imported before the clock of the computation starts
     replies = os.fdopen(os.dup(1), 'wb')
     os.dup2(2, 1)
     try:
@@ -331,7 +343,7 @@ class WorkspaceWorker:
             outcome = self._run(params, cloud_max_points, frame_id, on_event)
         except BaseException as exc:    # noqa: B902 - the caller waits for an answer
             outcome = Outcome(error=f'the workspace worker process could not run: '
-                                    f'{type(exc).__name__}: {exc}')
+                                    f'{name_exception(exc)}')
         with self._lock:
             self._running = False
             self._process = None
@@ -355,12 +367,17 @@ class WorkspaceWorker:
         except OSError:
             pass                # it died already: told below by its exit status
         reply = None
+        unreadable = None       # why a reply could not be read, if one could not
         with process.stdout:
             while reply is None:
                 try:
                     message = pickle.load(process.stdout)
                 except (EOFError, pickle.UnpicklingError):
                     break       # ended (or was killed) without a complete answer
+                except Exception as exc:    # noqa: B902 - e.g. a class unknown in this process
+                    unreadable = name_exception(exc)
+                    process.kill()          # nothing more it sends can be read
+                    break
                 if message[0] == 'progress':
                     on_event(Progress(message[1], message[2]))
                 else:
@@ -371,6 +388,9 @@ class WorkspaceWorker:
             process.kill()
             process.wait()
         pid = process.pid
+        if unreadable is not None:
+            return Outcome(error=f'the answer of the workspace worker process (pid {pid}) '
+                                 f'could not be read: {unreadable}', pid=pid)
         if reply is None:
             if self._closed:
                 return Outcome(error=STOPPED, pid=pid)

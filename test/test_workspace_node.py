@@ -114,18 +114,54 @@ def test_outputs_are_latched_for_late_subscribers(ros):
         assert got.scale == want.scale and got.pose == want.pose
 
 
-def test_second_request_while_busy_is_answered_at_once(ros):
-    node, probe, client = make(ros, **{'workspace.samples': 1_500_000})
+@pytest.fixture
+def held(tmp_path, monkeypatch):
+    """Make a FIFO that holds computations of ``workspace_faults.compute_when_released``."""
+    fifo = tmp_path / 'release'
+    os.mkfifo(fifo)
+    monkeypatch.setenv(workspace_faults.RELEASE, str(fifo))
+    return fifo
+
+
+def test_a_request_while_busy_gets_the_running_computation(ros, held):
+    # Changed behaviour: a second request used to be refused ("already running").
+    node, probe, client = make(ros)
+    node.worker = WorkspaceWorker(compute=workspace_faults.compute_when_released)
     ros.spin_until(client.service_is_ready, 10)
     first = client.call_async(Trigger.Request())
-    ros.spin_until(lambda: node.busy, 10, 'the first computation to start')
+    ros.spin_until(lambda: node.worker.pid, 30, 'the first computation to start')
     second = client.call_async(Trigger.Request())
-    ros.spin_until(second.done, 30, 'the answer to the second request')
-    assert not first.done()        # the long computation is still running ...
-    assert not second.result().success     # ... and the node answered meanwhile
-    assert 'already running' in second.result().message
-    ros.spin_until(first.done, 120, 'the first computation')
-    assert first.result().success
+    ros.spin_until(lambda: second.done() or node.requests_waiting == 2, 30,
+                   'the second request to join or be answered')
+    assert not second.done(), second.result().message
+    assert node.worker.busy and not first.done()
+    workspace_faults.release(held)
+    ros.spin_until(lambda: first.done() and second.done(), 60, 'both answers')
+    assert first.result().success, first.result().message
+    assert second.result().message == first.result().message      # one computation
+    assert not node.busy
+
+
+def test_a_request_during_the_computation_on_start_gets_its_result(ros, held):
+    # A client calling right after start-up, while compute_on_start runs, was refused.
+    node = WorkspaceNode(context=ros.context, parameter_overrides=overrides(
+        {**SMALL, 'workspace.compute_on_start': True}))
+    node.worker = WorkspaceWorker(compute=workspace_faults.compute_when_released)
+    ros.add(node)
+    client = ros.node('ws_probe').create_client(Trigger, '/workspace_node/compute')
+    ros.spin_until(lambda: node.worker.pid and client.service_is_ready(), 30,
+                   'the computation on start and the service')
+    future = client.call_async(Trigger.Request())
+    ros.spin_until(lambda: future.done() or node.requests_waiting == 1, 30,
+                   'the request to join or be answered')
+    assert not future.done(), future.result().message
+    workspace_faults.release(held)
+    ros.spin_until(future.done, 60, 'the answer')
+    assert future.result().success, future.result().message
+    stats = json.loads(future.result().message)
+    assert stats['reach'] == pytest.approx(0.105, rel=1e-12)
+    assert stats['samples']['interior'] == SMALL['workspace.samples']
+    assert node.last_result is not None and not node.busy
 
 
 @pytest.mark.parametrize('executor_class', [SingleThreadedExecutor, MultiThreadedExecutor])

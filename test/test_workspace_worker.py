@@ -102,6 +102,10 @@ def test_the_default_sampling_reports_progress_once(worker):
     (workspace_faults.raise_runtime_error,
      'the workspace computation failed: RuntimeError: boom in the worker'),
     (workspace_faults.raise_system_exit, 'the workspace computation failed: SystemExit: 5'),
+    (workspace_faults.raise_memory_error,     # numpy's MemoryError subclass
+     'MemoryError: Unable to allocate 1.00 EiB for an array with shape'),
+    (workspace_faults.raise_unprintable, 'the workspace computation failed: Unprintable: no '
+                                         'message'),
     (workspace_faults.unpicklable_result, 'the workspace result could not be sent back'),
     (workspace_faults.kill_itself, 'ended without a result: killed by SIGKILL (out of memory?)'),
     (workspace_faults.exit_at_once, 'ended without a result: exit status 3'),
@@ -114,6 +118,39 @@ def test_every_failure_gives_an_error(compute, text):
         outcome = events.outcome()
         assert not outcome.ok and text in outcome.error, outcome.error
         assert not worker.busy
+    finally:
+        worker.close()
+
+
+def test_an_answer_that_cannot_be_read_is_an_error_and_the_worker_is_reaped():
+    worker = WorkspaceWorker(compute=workspace_faults.unreadable_result)
+    try:
+        events = Events()
+        worker.start(PARAMS, events)
+        outcome = events.outcome()
+        assert not outcome.ok
+        assert outcome.error == (f'the answer of the workspace worker process (pid '
+                                 f'{outcome.pid}) could not be read: RuntimeError: not '
+                                 'readable in the node process')
+        assert not pid_exists(outcome.pid) and not worker.busy
+    finally:
+        worker.close()
+
+
+def test_a_worker_that_cannot_start_names_why(tmp_path, monkeypatch):
+    # A broken scipy on the worker's path: its import fails before any job is read.
+    (tmp_path / 'scipy').mkdir()
+    (tmp_path / 'scipy' / '__init__.py').write_text("raise ImportError('scipy is broken here')\n")
+    monkeypatch.setenv('PYTHONPATH', os.pathsep.join(
+        [str(tmp_path), os.environ.get('PYTHONPATH', '')]))
+    worker = WorkspaceWorker()
+    try:
+        events = Events()
+        worker.start(PARAMS, events)
+        outcome = events.outcome()
+        assert not outcome.ok
+        assert outcome.error == 'the workspace computation failed: ImportError: scipy is ' \
+                                'broken here'
     finally:
         worker.close()
 

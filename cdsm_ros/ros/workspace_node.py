@@ -9,8 +9,10 @@ the other nodes (the actuator's control loop); this process only receives the st
 the published points and the serialized markers. A guard condition, triggered when the
 worker reports, hands the result to the executor, which completes the request: that wakes
 any executor (a future completed from another thread alone does not wake a
-SingleThreadedExecutor). A second request while one runs is answered at once with success
-false; progress is logged at most once per quarter of the samples.
+SingleThreadedExecutor). A request that arrives while a computation runs (one of another
+client, or the one ``workspace.compute_on_start`` starts) waits for it and gets its answer:
+the statistics of the parameters that computation started with. Progress is logged at most
+once per quarter of the samples.
 
 Parameters are checked when set (``ros2 param set``, ``ros2 param load``) and at start-up,
 by building what ``~/compute`` builds (:func:`cdsm_ros.workspace_box.prepare`): a bad value
@@ -34,7 +36,7 @@ params file are where they come from, so the two nodes cannot disagree.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import json
 import threading
 from typing import Deque, Dict, List, Optional
@@ -112,10 +114,10 @@ def workspace_markers(result: WorkspaceResult, header: Header) -> MarkerArray:
 
 @dataclass
 class _Job:
-    """A running computation: the future its requester awaits and its parameters."""
+    """A running computation: its parameters and the futures its requesters await."""
 
-    future: Future
     params: Dict[str, object]
+    waiting: List[Future] = field(default_factory=list)
 
 
 class WorkspaceNode(Node):
@@ -172,8 +174,14 @@ class WorkspaceNode(Node):
 
     @property
     def busy(self) -> bool:
-        """True from the start of a computation until its request is completed."""
+        """True from the start of a computation until its requests are completed."""
         return self._job is not None
+
+    @property
+    def requests_waiting(self) -> int:
+        """How many ``~/compute`` requests wait for the running computation (0: none runs)."""
+        job = self._job
+        return len(job.waiting) if job is not None else 0
 
     def _current_params(self) -> Dict[str, object]:
         # Parameters are re-read on every request: `ros2 param set` then `~/compute` works.
@@ -255,22 +263,27 @@ class WorkspaceNode(Node):
     def _compute_on_start(self) -> None:
         self._start_timer.cancel()
         self.destroy_timer(self._start_timer)
-        self._launch(Future())
+        self._launch(None)
 
-    def _launch(self, future: Future) -> bool:
-        """Start a computation in the worker; False if one is already running."""
+    def _launch(self, future: Optional[Future]) -> None:
+        """Complete ``future`` with the outcome of a computation: a new one, or the running one.
+
+        ``None``: start a computation (if none runs) that no request waits for yet.
+        """
         with self._job_lock:
-            if self._job is not None:
-                return False
+            job = self._job
+            if job is not None:
+                if future is not None:
+                    job.waiting.append(future)      # completed by the running computation
+                return
             params = self._current_params()
-            self._job = _Job(future, params)
+            self._job = _Job(params, [future] if future is not None else [])
         started = self.worker.start(params, self._deliver,
                                     cloud_max_points=int(params['workspace.cloud_max_points']),
                                     frame_id=self._frame_id(params))
         if not started:
             self._finish(Outcome(error='the workspace worker is closed (the node is shutting '
                                        'down)'))
-        return True
 
     def _deliver(self, event: Event) -> None:
         """Take a worker event (on the worker's thread) and wake the executor."""
@@ -303,8 +316,10 @@ class WorkspaceNode(Node):
             self.get_logger().error(f'workspace not computed: {outcome.error}')
         with self._job_lock:
             self._job = None
-        if job is not None and not job.future.done():
-            job.future.set_result(outcome)
+            waiting = job.waiting if job is not None else []
+        for future in waiting:
+            if not future.done():
+                future.set_result(outcome)
 
     def _publish(self, outcome: Outcome, params: Dict[str, object]) -> None:
         result = outcome.result
@@ -324,11 +339,7 @@ class WorkspaceNode(Node):
     async def _on_compute(self, request: Trigger.Request,
                           response: Trigger.Response) -> Trigger.Response:
         future = Future()
-        if not self._launch(future):
-            response.success = False
-            response.message = json.dumps({'error': 'a workspace computation is already '
-                                                    'running; try again when it ends'})
-            return response
+        self._launch(future)
         outcome = await future      # the executor serves other callbacks meanwhile
         response.success = outcome.ok
         response.message = json.dumps(outcome.result.stats if outcome.ok
