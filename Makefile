@@ -34,6 +34,7 @@ test: lint pytest colcon-check
 lint: setup
 	$(PY) -m flake8 cdsm_ros test bench tools launch setup.py
 	$(PY) -m pydocstyle cdsm_ros test bench tools launch setup.py
+	$(VENV)/bin/lint-imports --no-cache --no-logo   # setup.cfg [importlinter]: the layers
 	$(PY) -m mypy $(MYPY_PATHS)
 	@if command -v xmllint >/dev/null; then xmllint --noout package.xml \
 		&& echo 'xmllint: package.xml well-formed'; \

@@ -2,7 +2,7 @@
 
 The suite runs as ``bringup`` and ``cdsm run`` run it: the nodes of
 :func:`cdsm_ros.ros.bringup.create_nodes` in one process, each on its own executor thread
-(:class:`cdsm_ros.ros.node_support.NodeThreadsExecutor`). A probe node (its own executor,
+(:class:`cdsm_ros.ros.runtime.NodeThreadsExecutor`). A probe node (its own executor,
 the main thread) records the ``header.stamp`` of every ``motor_states`` message: the stamp
 is taken in the actuator's state timer callback (in its executor), so its differences are
 the periods of the published states, whatever the delivery delay to the probe. The control
@@ -44,7 +44,7 @@ from std_srvs.srv import Trigger
 
 from cdsm_ros.actuation.config import DEFAULTS
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
-from cdsm_ros.ros.node_support import NodeThreadsExecutor
+from cdsm_ros.ros.runtime import NodeThreadsExecutor
 from cdsm_ros.workspace_box import compute_from_params, SAMPLES_MAX
 
 GOAL_P99 = 1.5        # p99 of the period, in nominal periods

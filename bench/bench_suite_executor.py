@@ -1,7 +1,7 @@
 """Benchmark the suite's executor: control-loop rate of the bringup under two executors.
 
 The four suite nodes run in one process (as ``bringup`` does) for a few seconds under
-:class:`cdsm_ros.ros.node_support.NodeThreadsExecutor` (one executor thread per node, the
+:class:`cdsm_ros.ros.runtime.NodeThreadsExecutor` (one executor thread per node, the
 one the suite uses) and under rclpy's ``MultiThreadedExecutor``; a probe on its own
 executor counts ``motor_states`` (published by the actuator's control timer). Reported:
 each rate over ``actuation.control_rate`` and the ratio of the two (same run, no
@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 
 from cdsm_ros.actuation.config import DEFAULTS
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
-from cdsm_ros.ros.node_support import NodeThreadsExecutor
+from cdsm_ros.ros.runtime import NodeThreadsExecutor
 
 
 def control_rate(kind: str, seconds: float) -> float:

@@ -106,7 +106,7 @@ def run_soak(duration: float, seed: int = 0, healthy: tuple = (2.0, 6.0),
     from cdsm_ros.actuation.controller import RobotState
     from cdsm_ros.ros.actuator_node import ActuatorNode
     from cdsm_ros.ros.kinematics_node import KinematicsNode
-    from cdsm_ros.ros.node_support import NodeThreadsExecutor
+    from cdsm_ros.ros.runtime import NodeThreadsExecutor
     from cdsm_ros.trials import load_trial, Schedule, TrialLimits
 
     rng = random.Random(seed)

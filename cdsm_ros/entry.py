@@ -1,13 +1,13 @@
 """Console-script entry points that handle Ctrl-C and SIGTERM from the first instant.
 
 Importing a node module takes a few tenths of a second (rclpy, numpy, python-can) before
-its ``main`` installs the orderly shutdown of :mod:`cdsm_ros.ros.node_support`. A signal in
+its ``main`` installs the orderly shutdown of :mod:`cdsm_ros.ros.runtime`. A signal in
 that window used to give a KeyboardInterrupt traceback (SIGINT) or kill the process with
 status 143 (SIGTERM). Here a signal during the imports only sets a flag (raising inside an
 import leaves half-imported C extensions behind, with a confusing error); once the imports
 are done a process that was asked to stop exits 0 without running, as nothing was opened
 yet. The flag stays the handler until the command installs its own:
-:class:`~cdsm_ros.ros.node_support.StopRequest` takes a signal noted meanwhile as its own
+:class:`~cdsm_ros.ros.runtime.StopRequest` takes a signal noted meanwhile as its own
 (:func:`pending`), and a command without an orderly stop calls :func:`release`. This module
 imports nothing heavy. :func:`command_name` tells the command which executable it runs as
 (for ``--help`` and for log lines written before a node has a name).
@@ -58,7 +58,7 @@ def release() -> None:
 def _run(target: str, name: str) -> Callable[[], int]:
     def main() -> int:
         # SIGINT too: a background job of a script inherits it ignored, and `kill -INT`
-        # must still stop it (as node_support's handlers do later).
+        # must still stop it (as the runtime's handlers do later).
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, _note)
         _installed.append(True)

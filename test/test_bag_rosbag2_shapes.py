@@ -22,10 +22,10 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 import yaml
 
-from cdsm_ros.cli.record import Deadline
 from cdsm_ros.recording import BagWriter, jazzy_typestore, make_qos
 from cdsm_ros.recording.recover import recover, scan_mcap
 from cdsm_ros.report import read_bag
+from cdsm_ros.ros.record_run import Deadline
 from cdsm_ros.ros.recorder import Recorder
 
 TS = jazzy_typestore()

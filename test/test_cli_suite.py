@@ -24,7 +24,7 @@ from rclpy.context import Context
 
 from cdsm_ros.cli import actuator, main, move, status, watch
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
-from cdsm_ros.ros.node_support import NodeThreadsExecutor
+from cdsm_ros.ros.runtime import NodeThreadsExecutor
 from cdsm_ros.ros.suite_client import BUS_KEYS, BUS_STATUS, MOTOR_KEYS, parse_diagnostics
 from cdsm_ros.ros.suite_client import SAFETY_KEYS, SAFETY_STATUS, SuiteClient
 

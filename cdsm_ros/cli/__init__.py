@@ -3,7 +3,7 @@
 Each subcommand lives in its own module with ``add_parser(subparsers)`` and ``run(args)``;
 ``run`` returns the exit status. Bad input exits with status 2 and one line on stderr.
 ``run``, ``trial`` and ``record`` handle Ctrl-C and SIGTERM themselves: an orderly shutdown
-(drives idle, bags closed) and status 0 (:class:`cdsm_ros.ros.node_support.StopRequest`);
+(drives idle, bags closed) and status 0 (:class:`cdsm_ros.ros.runtime.StopRequest`);
 the other commands end with status 130 on Ctrl-C.
 """
 

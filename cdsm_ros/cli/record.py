@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from typing import Optional
 
 from cdsm_ros.cli.common import finite_float, print_json
 from cdsm_ros.entry import release
@@ -41,24 +40,6 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run, orderly_stop=True)   # StopRequest: Ctrl-C stops it in order
 
 
-class Deadline:
-    """When ``--duration`` is over: ``duration`` seconds after the first message.
-
-    Parameters
-    ----------
-    duration : float or None
-        Seconds to record from the first message; None: no end.
-    """
-
-    def __init__(self, duration: Optional[float]):
-        self.duration = duration
-
-    def over(self, first_message: Optional[float], now: float) -> bool:
-        """Return True once ``now`` is ``duration`` s past ``first_message`` (monotonic s)."""
-        return (self.duration is not None and first_message is not None
-                and now >= first_message + self.duration)
-
-
 def run(args: argparse.Namespace) -> int:
     """Record until Ctrl-C / --duration; print the counts as JSON."""
     if args.recover:
@@ -77,38 +58,16 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise ValueError(f'--duration {args.duration} is not allowed: it must be > 0 s')
     output = args.output or time.strftime('cdsm_%Y_%m_%d-%H_%M_%S')
+    from cdsm_ros.ros.record_run import record     # rclpy loads here, not for --recover
 
-    from rclpy.context import Context
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-    from cdsm_ros.ros.node_support import init, shutdown, spin_until, StopRequest
-    from cdsm_ros.ros.recorder import Recorder
-
-    context = Context()
-    recorder = None
-    executor = None
+    def started() -> None:
+        print(f'recording to {output} ({args.storage}); Ctrl-C to stop', file=sys.stderr)
+        if args.duration is not None:
+            print(f'--duration {args.duration:g} s counts from the first message',
+                  file=sys.stderr)
     # Ctrl-C and SIGTERM (kill, systemd) close the bag the same way, at any moment.
-    with StopRequest() as stop:
-        init(context=context)
-        try:
-            executor = SingleThreadedExecutor(context=context)
-            recorder = Recorder(output, args.topics or None, args.storage, context=context)
-            executor.add_node(recorder)
-            print(f'recording to {output} ({args.storage}); Ctrl-C to stop', file=sys.stderr)
-            if args.duration is not None:
-                print(f'--duration {args.duration:g} s counts from the first message',
-                      file=sys.stderr)
-            deadline = Deadline(args.duration)
-            try:
-                spin_until(executor, lambda: stop.requested or deadline.over(
-                    recorder.first_message_time, time.monotonic()))
-            except (KeyboardInterrupt, ExternalShutdownException):
-                pass
-            counts = recorder.counts
-            path = recorder.close()
-            print_json({'bag': str(path), 'storage': args.storage, 'counts': counts,
-                        'not_seen': [t for t in recorder.topics if t not in counts]})
-            return 0
-        finally:
-            shutdown([recorder] if recorder is not None else [], executor, context,
-                     name='cdsm')
+    done = record(output, args.topics or None, args.storage, args.duration, started)
+    if done is not None:
+        print_json({'bag': done.bag, 'storage': done.storage, 'counts': done.counts,
+                    'not_seen': done.not_seen})
+    return 0

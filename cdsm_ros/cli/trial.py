@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from typing import Optional, TextIO
 
 from cdsm_ros.cli.common import add_params_argument, finite_float, read_params
@@ -18,8 +17,6 @@ ACTUATOR = TRIAL_RUNNER['actuator_name']
 #: Upper ends of those parameters' ranges [Hz], [s] (the options take (0, max]).
 MAX_RATE = RATE.maximum
 MAX_TIMEOUT = TIMEOUT.maximum
-#: Longest wait for the recorder to have every published setpoint [s].
-RECORD_DRAIN_TIMEOUT = 5.0
 
 
 def add_parser(sub) -> None:
@@ -110,71 +107,18 @@ def run(args: argparse.Namespace) -> int:
 
 def _play(args, params, trial) -> int:
     """Play (and record); Ctrl-C or SIGTERM stops it at once, closes the bag and exits 0."""
-    from rclpy.context import Context
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.parameter import Parameter
+    from cdsm_ros.ros.trial_run import play     # rclpy loads here, not for --check
 
-    from cdsm_ros.ros.node_support import init, shutdown, spin_until, StopRequest
-    from cdsm_ros.ros.recorder import Recorder
-    from cdsm_ros.ros.trial_runner import LIMIT_PARAMS, TrialRunner
-
-    context = Context()
-    nodes = []
-    executor = None
-    with StopRequest() as stop:
-        init(context=context)
-        try:
-            executor = SingleThreadedExecutor(context=context)
-            recorder = None
-            if args.record:
-                recorder = Recorder(args.record, storage=args.storage, context=context)
-                nodes.append(recorder)
-                executor.add_node(recorder)
-            keep = {k: v for k, v in params.items()
-                    if k.startswith('robot.') or k[len('actuation.'):] in LIMIT_PARAMS}
-            overrides = [Parameter(k, value=v) for k, v in keep.items()] + [
-                Parameter('publish_rate', value=float(args.rate)),
-                Parameter('start_timeout', value=float(args.timeout)),
-                Parameter('actuator_name', value=str(args.actuator)),
-                Parameter('min_subscribers', value=2 if recorder else 1)]
-
-            def recorder_ready() -> bool:
-                # Start only once the recorder has every topic that has a publisher.
-                recorder.discover()
-                return not recorder.missing()
-            progress = ProgressLine()
-            runner = TrialRunner(trial=trial, on_progress=progress, before_log=progress.end,
-                                 ready=recorder_ready if recorder else None,
-                                 parameter_overrides=overrides, context=context)
-            nodes.append(runner)
-            executor.add_node(runner)
-            try:
-                spin_until(executor, lambda: runner.done or stop.requested, 0.05)
-                if runner.ok and recorder is not None:
-                    # Every setpoint published reaches the bag before it is closed (the
-                    # runner has already waited for the actuator's diagnostics after the
-                    # last one).
-                    def recorded() -> int:
-                        return sum(recorder.counts.get(t, 0) for t in runner.command_topics)
-                    end = time.monotonic() + RECORD_DRAIN_TIMEOUT
-                    spin_until(executor, lambda: recorded() >= runner.published
-                               or stop.requested or time.monotonic() >= end, 0.05)
-            except ExternalShutdownException:
-                stop.request()
-            progress.end()
-            if stop.requested and not runner.done:
-                where = f'at {runner.last.progress()}' if runner.last is not None else \
-                    'before the first setpoint'
-                print(f'cdsm trial: stopped ({stop.reason}) {where}; the actuator holds the '
-                      'last setpoint', file=sys.stderr)
-            elif not runner.ok:
-                print(f'cdsm trial: {runner.error}', file=sys.stderr)
-                return 1
-            if recorder is not None:
-                path = recorder.close()
-                print(f'recorded {sum(recorder.counts.values())} messages to {path}',
-                      file=sys.stderr)
-            return 0
-        finally:
-            # Nodes (the recorder closes its bag if it is still open), then the context.
-            shutdown(nodes, executor, context, name='cdsm')
+    progress = ProgressLine()
+    outcome = play(trial, params, record=args.record, storage=args.storage, rate=args.rate,
+                   timeout=args.timeout, actuator=args.actuator, on_progress=progress,
+                   before_log=progress.end)
+    if outcome.stopped:
+        print(f'cdsm trial: stopped ({outcome.stopped}) {outcome.where}; the actuator holds '
+              'the last setpoint', file=sys.stderr)
+    elif not outcome.ok:
+        print(f'cdsm trial: {outcome.error}', file=sys.stderr)
+        return 1
+    if outcome.bag is not None:
+        print(f'recorded {outcome.messages} messages to {outcome.bag}', file=sys.stderr)
+    return 0

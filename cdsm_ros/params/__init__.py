@@ -15,8 +15,13 @@ docs
 file, yaml
     ROS 2 params files read without ROS; YAML read as rcl reads it.
 
-A new parameter is one :class:`Param` line in its table (and its value in config/*.yaml);
-the nodes declare it, ``--help`` and the README show it, and the library takes its default.
+A new parameter is one :class:`Param` line in its table: the nodes that declare the whole
+table declare it, ``--help`` shows it, and the library takes its default. Then (each checked
+by ``test/test_params_spec.py``): its value in config/cdsm.yaml (and cdsm_hardware.yaml for
+``actuation.*``), an ``ActuationConfig`` field for ``actuation.*``, the README tables
+(``python -m cdsm_ros.params --readme README.md``); a node that declares part of a table
+(``LIMIT_PARAMS``, ``SPOOL_PARAMS``, ...) lists it there if it needs it; and the code that
+reads the value.
 """
 
 from cdsm_ros.params.actuation import ACTUATION

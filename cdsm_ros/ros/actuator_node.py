@@ -52,8 +52,9 @@ from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, Robo
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.actuation.safety import DriveFault, FaultKind
 from cdsm_ros.params import ACTUATION, ROBOT
-from cdsm_ros.ros.node_support import forward_logging, spec_parameter_docs, spin_node
+from cdsm_ros.ros.node_support import forward_logging, spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_spec
+from cdsm_ros.ros.runtime import run
 
 DEFAULT_CABLE_NAMES = ROBOT['robot.cable_names'].value
 #: The actuation parameters read-only on this node: all but zero_angle, which ~/zero stores.
@@ -425,7 +426,7 @@ HELP_PARAMETERS = {'actuator_node': [
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the actuator node (``ros2 run cdsm_ros actuator_node``; ``--help``)."""
-    return spin_node(ActuatorNode, args=args, command='actuator_node')
+    return run([ActuatorNode], args, command='actuator_node')
 
 
 if __name__ == '__main__':

@@ -26,7 +26,7 @@ from cdsm_ros.ros import actuator_node, kinematics_node, motor_sim_node, workspa
 from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
-from cdsm_ros.ros.node_support import NodeThreadsExecutor, run_nodes
+from cdsm_ros.ros.runtime import NodeThreadsExecutor, run
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node')
@@ -112,7 +112,7 @@ def main(args: Optional[List[str]] = None) -> int:
     threads, nodes (the actuator first: drives idle), context; then ``bringup: stopped;
     drives idle`` on stderr and exit status 0. Status 1 (one FATAL line) if it cannot start.
     """
-    return run_nodes(create_nodes, args, NodeThreadsExecutor, name='bringup')
+    return run([create_nodes], args, executor_factory=NodeThreadsExecutor, name='bringup')
 
 
 if __name__ == '__main__':

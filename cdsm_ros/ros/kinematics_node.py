@@ -46,8 +46,9 @@ from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.params import FRAMES
 from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_msg
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
-from cdsm_ros.ros.node_support import robot_parameter_docs, spec_parameter_docs, spin_node
+from cdsm_ros.ros.node_support import robot_parameter_docs, spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_robot_parameters, declare_spec
+from cdsm_ros.ros.runtime import run
 from cdsm_ros.ros.tf import frame_problem, FrameNames, frames_problem, load_tf_message
 from cdsm_ros.ros.tf import NO_TF_HINT, section_tf, static_tf, TfBroadcaster
 
@@ -297,7 +298,7 @@ HELP_PARAMETERS = {'kinematics_node': [*robot_parameter_docs(), *spec_parameter_
 
 def main(args=None) -> int:
     """Run kinematics_node (``--help`` for the usage)."""
-    return spin_node(KinematicsNode, args, command='kinematics_node')
+    return run([KinematicsNode], args, command='kinematics_node')
 
 
 if __name__ == '__main__':

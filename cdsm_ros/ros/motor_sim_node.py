@@ -14,8 +14,9 @@ from rclpy.node import Node
 
 from cdsm_ros.actuation.config import PREFIX
 from cdsm_ros.actuation.sim import MotorSimulator
-from cdsm_ros.ros.node_support import actuation_parameter_docs, spin_node
+from cdsm_ros.ros.node_support import actuation_parameter_docs
 from cdsm_ros.ros.parameters import declare_actuation_parameters
+from cdsm_ros.ros.runtime import run
 
 _USED = ('interface', 'channel', 'node_ids', 'encoder_rate', 'heartbeat_rate',
          'velocity_limit', 'accel_limit')
@@ -61,7 +62,7 @@ HELP_PARAMETERS = {'motor_sim_node': actuation_parameter_docs(_USED)}
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the simulator node (``ros2 run cdsm_ros motor_sim_node``; ``--help``)."""
-    return spin_node(MotorSimNode, args=args, command='motor_sim_node')
+    return run([MotorSimNode], args, command='motor_sim_node')
 
 
 if __name__ == '__main__':

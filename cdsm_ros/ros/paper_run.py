@@ -6,23 +6,32 @@ measured encoder positions -> ``cable_lengths`` -> kinematics node -> ``tip_pose
 measured once the measured cable lengths have settled on the command; the tip pose reported
 is the first one computed from a settled ``cable_lengths`` message, matched by stamp (the
 kinematics node keeps the input's stamp), and it is reported with those very lengths.
+
+:func:`run_suite` is ``cdsm run``'s ROS part: the whole suite in this process (as
+``bringup``), the table played beside the executor, then serving until a signal, through
+:class:`cdsm_ros.ros.runtime.Runtime`.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from typing import Callable, Dict, List
+from typing import Callable, Dict, List, Optional
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from cdsm_ros import topics
 from cdsm_ros.kinematics.paper import PAPER_MEAN_ERROR_MM, PAPER_TABLE_1
+from cdsm_ros.ros.bringup import create_nodes
+from cdsm_ros.ros.runtime import NodeThreadsExecutor, Runtime, SHUTDOWN_TIMEOUT
+from cdsm_ros.ros.runtime import STARTUP_ERRORS
 
 SETTLE_TOLERANCE = 1e-6   # m: measured within 1 um of the command ...
 SETTLE_SPEED = 1e-5       # m/s: ... and at rest
@@ -168,3 +177,81 @@ def play_table(runner: PaperTableRunner, emit: Callable[[str], None],
     emit(f'mean distance from the straight pose: {mean:.2f} mm (paper: '
          f'{PAPER_MEAN_ERROR_MM:.2f} mm "average error")')
     return rows
+
+
+def run_suite(params: Optional[str] = None, *, once: bool = False, timeout: float = 15.0,
+              out: Callable[[str], None] = print, err: Callable[[str], None] = print,
+              name: str = 'cdsm run') -> int:
+    """Start the suite, play the paper's table through the motors, then serve until a signal.
+
+    A signal at any moment (start-up, the table, serving) stops the table's thread, the
+    executor threads, the nodes (the actuator first: drives idle) and the context, in that
+    order; then ``'<name>: stopped; drives idle'`` on stderr, as after ``once``.
+
+    Parameters
+    ----------
+    params : str, optional
+        ROS 2 params file for every node (default: the built-in defaults).
+    once : bool
+        End after the table instead of serving.
+    timeout : float
+        Longest wait for each cable set to settle [s].
+    out : callable
+        Takes each line for the user (the table, the serving notice).
+    err : callable
+        Takes the reason of a failure (a set that did not settle, a suite that cannot start).
+    name : str
+        The command's name in the drives line.
+
+    Returns
+    -------
+    int
+        0 when played (or stopped by a signal), 1 after ``err`` was told why not.
+
+    Raises
+    ------
+    ValueError
+        A node refused a parameter (after the shutdown): bad input.
+    """
+    ros_args = ['--ros-args', '--params-file', params] if params else []
+    context = Context()
+    table_done = Future()
+    status = 0
+    with Runtime(name, ['cdsm'] + ros_args, context=context,
+                 executor_factory=NodeThreadsExecutor, logger_name='cdsm') as rt:
+        try:
+            suite = rt.add(lambda: create_nodes(context=context))
+            kinematics = next(n for n in suite if n.get_name() == 'kinematics_node')
+            runner = rt.add(lambda: PaperTableRunner(kinematics.model.cable_names,
+                                                     context=context))
+
+            def job() -> None:
+                # Waits on messages, so it runs beside the executor rather than in a callback.
+                try:
+                    play_table(runner, out, timeout)
+                    table_done.set_result(0)
+                except TimeoutError as exc:
+                    err(f'{exc}')
+                    table_done.set_result(1)
+                except TableCancelled:
+                    pass                           # the shutdown stopped it
+
+            def stop_table() -> None:
+                # First at the end: the table's thread publishes through the runner node.
+                runner.cancel()
+                table.join(SHUTDOWN_TIMEOUT)
+
+            table = threading.Thread(target=job, name='paper-table', daemon=True)
+            table.start()
+            rt.before_shutdown(stop_table)
+            if rt.spin(table_done) and not rt.stop.requested:
+                status = table_done.result()
+                if status == 0 and not once:
+                    out('serving: topics and services are up; Ctrl-C to stop')
+                    rt.spin()
+        except STARTUP_ERRORS as exc:
+            if isinstance(exc, ValueError):
+                raise                      # bad input: the caller's usage error
+            err(f'{exc}')
+            status = 1
+    return status

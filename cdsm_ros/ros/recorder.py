@@ -25,8 +25,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from cdsm_ros.params import RECORDER
 from cdsm_ros.recording import BagWriter, make_qos
-from cdsm_ros.ros.node_support import spec_parameter_docs, spin_node
+from cdsm_ros.ros.node_support import spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_spec
+from cdsm_ros.ros.runtime import run
 
 
 def message_class(type_name: str):
@@ -221,4 +222,4 @@ HELP_PARAMETERS = {'recorder': spec_parameter_docs(RECORDER)}
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the recorder node (``--ros-args -p output:=DIR``)."""
-    return spin_node(Recorder, args)
+    return run([Recorder], args)

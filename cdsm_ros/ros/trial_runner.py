@@ -37,19 +37,17 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from cdsm_ros.params import TRIAL_RUNNER
-from cdsm_ros.ros.node_support import actuation_parameter_docs, command_line, init
-from cdsm_ros.ros.node_support import robot_parameter_docs, shutdown, spec_parameter_docs
-from cdsm_ros.ros.node_support import spin_until, STARTUP_ERRORS, StopRequest
+from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
+from cdsm_ros.ros.node_support import spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.ros.parameters import declare_spec
+from cdsm_ros.ros.runtime import run, Runtime
 from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, MOTOR_STATES
 from cdsm_ros.topics import TRIAL_SCHEDULE
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
@@ -391,32 +389,15 @@ def main(args: Optional[List[str]] = None) -> int:
     exits 0 after a clean shutdown. ``--help`` prints the usage and exits 0; an unknown
     argument before ``--ros-args`` exits 2.
     """
-    early = command_line(args, 'trial_runner', __name__)
-    if early is not None:
-        return early
-    node = None
-    executor = None
-    status = 1
-    with StopRequest() as stop:
-        init(args)
-        try:
-            node = TrialRunner()
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            spin_until(executor, lambda: node.done or stop.requested, 0.05)
-            status = 0 if node.ok or not node.done else 1
-            if not node.done:
-                where = f'at {node.last.progress()}' if node.last is not None else \
-                    'before the first setpoint'
-                node.get_logger().warning(f'stopped ({stop.reason}) {where}; the actuator '
-                                          'holds the last setpoint')
-        except (KeyboardInterrupt, ExternalShutdownException):
-            status = 0
-        except STARTUP_ERRORS as exc:
-            # Bad parameters (ParameterException is no ValueError), a refused trial: one line.
-            logger = node.get_logger() if node is not None else \
-                rclpy.logging.get_logger('trial_runner')
-            logger.fatal(f'{exc}')
-        finally:
-            shutdown([node] if node is not None else [], executor, name='trial_runner')
-    return status
+    def finish(rt: Runtime) -> int:
+        node = rt.nodes[0]
+        if not node.done:
+            where = f'at {node.last.progress()}' if node.last is not None else \
+                'before the first setpoint'
+            node.get_logger().warning(f'stopped ({rt.stop.reason}) {where}; the actuator '
+                                      'holds the last setpoint')
+        return 0 if node.ok or not node.done else 1
+    # A refused trial or bad parameters (ParameterException is no ValueError): one FATAL
+    # line and status 1 (run's start-up errors).
+    return run([TrialRunner], args, command='trial_runner', module=__name__,
+               done=lambda nodes: nodes[0].done, period=0.05, finish=finish)

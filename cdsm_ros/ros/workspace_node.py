@@ -60,9 +60,10 @@ from cdsm_ros.numfmt import num
 from cdsm_ros.params import FRAMES, WORKSPACE, WORKSPACE_NODE
 from cdsm_ros.ros.conversions import point_cloud
 from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
-from cdsm_ros.ros.node_support import spec_parameter_docs, spin_node
+from cdsm_ros.ros.node_support import spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.ros.parameters import declare_spec
+from cdsm_ros.ros.runtime import run
 from cdsm_ros.ros.tf import frame_problem
 from cdsm_ros.workspace_box import prepare, SPOOL_PARAMS
 from cdsm_ros.workspace_markers import marker_specs, stamp_marker_array
@@ -362,7 +363,7 @@ HELP_PARAMETERS = {'workspace_node': [
 
 def main(args=None) -> int:
     """Run workspace_node (``--help`` for the usage)."""
-    return spin_node(WorkspaceNode, args, command='workspace_node')
+    return run([WorkspaceNode], args, command='workspace_node')
 
 
 if __name__ == '__main__':
