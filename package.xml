@@ -22,6 +22,8 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- The actuator is a managed node; the trial runner and cdsm status ask its state. -->
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <!-- TF of the kinematics node; the PyPI venv builds it (tools/build_tf2_msgs.sh). -->
   <exec_depend>tf2_msgs</exec_depend>

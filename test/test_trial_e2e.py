@@ -9,6 +9,8 @@ import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+from lifecycle_msgs.msg import State
+from lifecycle_msgs.srv import GetState
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -236,6 +238,12 @@ class FakeActuator:
         self.enabled = enabled
         self.diagnose = False
         self.node.create_timer(0.05, self._tick)
+        # The runner asks the actuator's lifecycle state first: this one is active.
+        self.node.create_service(GetState, '/actuator_node/get_state', self._get_state)
+
+    def _get_state(self, request, response):
+        response.current_state = State(id=State.PRIMARY_STATE_ACTIVE, label='active')
+        return response
 
     def _tick(self):
         if self.diagnose:

@@ -6,18 +6,47 @@ motor_commands : std_msgs/Float64MultiArray (sub)
     Target motor angles [rad], one per motor in ``actuation.motor_names`` order.
 cable_length_commands : std_msgs/Float64MultiArray (sub)
     Target cable lengths [m], turned into motor angles through the spool mapping.
-motor_states : sensor_msgs/JointState (pub)
+motor_states : sensor_msgs/JointState (pub, while active)
     Measured position [rad] and velocity [rad/s] of every motor whose encoder feedback is
     fresh (a stale motor is left out of the message, never reported with an old value).
-cable_lengths : sensor_msgs/JointState (pub)
+cable_lengths : sensor_msgs/JointState (pub, while active)
     Measured cable lengths [m] and rates [m/s], names ``robot.cable_names``; published only
     while every drive is fresh (heartbeat and encoder) and none reports an error.
-/diagnostics : diagnostic_msgs/DiagnosticArray (pub)
-    Per motor, the CAN bus, and the robot's safety state (published at once on a change).
+/diagnostics : diagnostic_msgs/DiagnosticArray (pub, in every lifecycle state)
+    The lifecycle state, and once configured per motor, the robot's safety state and the
+    CAN bus (published at once on a change); see :mod:`cdsm_ros.actuator_status`.
 
-Services: ``~/enable`` (SetBool), ``~/stop`` (Trigger, Estop all), ``~/zero`` (Trigger: the
-current positions become the zero angles, i.e. the current cables their rest lengths; the
-limits do not move), ``~/clear_errors`` (Trigger).
+Services: ``~/enable`` (SetBool; while active), ``~/stop`` (Trigger, Estop all), ``~/zero``
+(Trigger: the current positions become the zero angles, i.e. the current cables their rest
+lengths; the limits do not move), ``~/clear_errors`` (Trigger); the last three once
+configured. Refused, with the reason, in the other states.
+
+A managed (lifecycle) node, as ROS 2 hardware drivers are: ``ros2 lifecycle get
+/actuator_node``, ``ros2 lifecycle set /actuator_node <transition>`` (``~/change_state``,
+``~/get_state``, ``~/get_available_transitions``, ``~/transition_event``).
+
+unconfigured
+    Parameters declared and checked; nothing is open, no drive is touched.
+configure
+    Bus-load check (above ``actuation.max_bus_load`` the transition fails, the reason is
+    logged and the node stays unconfigured), simulator (``actuation.simulate``), motor bus,
+    control loop: the drives stay idle.
+inactive
+    Bus open, control loop and safety policy running, drives idle, commands refused.
+activate
+    Commands accepted, ``motor_states`` and ``cable_lengths`` published; with
+    ``actuation.enable_on_start`` the drives are enabled (a refused enable is logged: the
+    node is active with its drives idle until ``~/enable``).
+deactivate
+    Every drive idle, commands refused; the bus stays open.
+cleanup
+    Control loop stopped, every drive idle, bus closed, simulator stopped.
+shutdown (from any state), error processing
+    As cleanup: the drives are left idle (error processing then returns to unconfigured).
+
+``autostart`` (default true, read-only): the node configures and activates itself as it is
+created (``ros2 run``, ``bringup``, ``cdsm run``, the launch file); false leaves it
+unconfigured until ``ros2 lifecycle set /actuator_node configure``, then ``activate``.
 
 The control loop and the safety policy run in the library
 (:class:`~cdsm_ros.actuation.controller.MotorController`) on a thread of their own, on the
@@ -31,7 +60,7 @@ command, as a ros2_control forward controller does on activation.
 
 from __future__ import annotations
 
-import math
+import functools
 import threading
 from typing import Callable, List, Optional, Tuple
 
@@ -40,7 +69,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -51,7 +80,10 @@ from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
 from cdsm_ros.actuation.safety import DriveFault, FaultKind
-from cdsm_ros.params import ACTUATION, ROBOT
+from cdsm_ros.actuation.stack import ActuationStack
+from cdsm_ros.actuator_status import BusStatus, Level, LifecycleState, LifecycleStatus
+from cdsm_ros.actuator_status import MotorStatus, SafetyStatus, Status, status_name
+from cdsm_ros.params import ACTUATION, ACTUATOR_NODE, ROBOT
 from cdsm_ros.ros.node_support import forward_logging, spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_spec
 from cdsm_ros.ros.runtime import run
@@ -69,29 +101,56 @@ POLICY = ('any drive faulted, silent (no heartbeat within heartbeat_timeout or n
 _NO_MEASUREMENT = (FaultKind.FAULTED, FaultKind.NO_HEARTBEAT, FaultKind.NO_ENCODER)
 
 
-class ActuatorNode(Node):
-    """Motors on CAN behind ROS topics and services (see the module docstring).
+_SUCCESS, _FAILURE, _ERROR = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
+                              TransitionCallbackReturn.ERROR)
+
+
+def _transition(method: Callable[['ActuatorNode', State], TransitionCallbackReturn]):
+    """Log a transition callback's exception and return ERROR (rclpy would hide it)."""
+    @functools.wraps(method)
+    def logged(node: 'ActuatorNode', state: State) -> TransitionCallbackReturn:
+        try:
+            return method(node, state)
+        except Exception as exc:  # noqa: B902 - error processing then makes the drives idle
+            node.get_logger().error(f'{method.__name__[3:]} failed: {exc!r}')
+            return _ERROR
+    return logged
+
+
+class ActuatorNode(LifecycleNode):
+    """Motors on CAN behind ROS topics and services, a managed node (see the module docstring).
+
+    Constructing it declares and checks the parameters and opens nothing; with ``autostart``
+    (the default) it then configures (opens the bus) and activates (enables the drives when
+    ``actuation.enable_on_start``) before it returns.
 
     Parameters
     ----------
     node_name : str
         ROS node name.
     **kwargs
-        Passed to ``rclpy.node.Node`` (``context=``, ``parameter_overrides=``, ...).
+        Passed to ``rclpy.lifecycle.LifecycleNode`` (``context=``, ``parameter_overrides=``,
+        ...).
 
     Raises
     ------
     ConfigError, BusLoadError (ValueError)
-        Invalid parameters or a bus load above ``actuation.max_bus_load``.
+        Invalid parameters, or (``autostart``) a bus load above ``actuation.max_bus_load``.
     MotorBusError (RuntimeError)
-        The CAN interface cannot be opened.
+        (``autostart``) The CAN interface cannot be opened.
     """
 
     def __init__(self, node_name: str = 'actuator_node', **kwargs):
         super().__init__(node_name, **kwargs)
-        self._stack = None
+        self._stack: Optional[ActuationStack] = None
+        self._active = False
+        self._state_timer = None
+        self._configure_error: Optional[BaseException] = None
+        self._raise_configure_error = False
         try:
             self._setup()
+            if self.autostart:
+                self._start()
         except Exception:
             self.destroy_node()  # nothing half-open stays behind a failed start
             raise
@@ -105,6 +164,9 @@ class ActuatorNode(Node):
         self.add_on_set_parameters_callback(self._guard_zero_angle)
         self.cable_names = list(declare_spec(self, ROBOT, ['robot.cable_names'],
                                              read_only=True)['robot.cable_names'])
+        self.autostart = bool(declare_spec(self, ACTUATOR_NODE)['autostart'])
+        # Checked now (all read-only, but zero_angle, which on_configure reads again): a bad
+        # value is refused before anything could open.
         self.config = ActuationConfig.from_params(params)
         if len(self.cable_names) != self.config.n_motors:
             raise ValueError(f'robot.cable_names has {len(self.cable_names)} names for '
@@ -121,20 +183,20 @@ class ActuatorNode(Node):
         # failures) go to this node's ROS logger, so /rosout and the console show them once,
         # under this node's name.
         self._log_bridge = forward_logging('cdsm_ros.actuation', self.get_logger())
-        self._stack = self.config.build(on_change=self._on_robot_state)
-        self.bus = self._stack.bus
-        self.simulator = self._stack.simulator
-        self.controller = self._stack.controller
 
         # Commands in a group of their own: in the state timer's group a busy executor could
-        # starve them. They only replace the controller's target (under its lock).
+        # starve them. They only replace the controller's target (under its lock); outside
+        # the active state they are refused (and counted).
         commands = MutuallyExclusiveCallbackGroup()
         self.create_subscription(Float64MultiArray, topics.MOTOR_COMMANDS,
                                  self._on_motor_command, 10, callback_group=commands)
         self.create_subscription(Float64MultiArray, topics.CABLE_LENGTH_COMMANDS,
                                  self._on_length_command, 10, callback_group=commands)
-        self._motor_pub = self.create_publisher(JointState, topics.MOTOR_STATES, 10)
-        self._cable_pub = self.create_publisher(JointState, topics.CABLE_LENGTHS, 10)
+        # The state topics are active-only (lifecycle publishers); /diagnostics is an
+        # ordinary publisher: it says in every state why the node is not active.
+        self._motor_pub = self.create_lifecycle_publisher(JointState, topics.MOTOR_STATES, 10)
+        self._cable_pub = self.create_lifecycle_publisher(JointState, topics.CABLE_LENGTHS,
+                                                          10)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/stop', self._on_stop)
@@ -142,17 +204,9 @@ class ActuatorNode(Node):
         self.create_service(Trigger, '~/clear_errors', self._on_clear_errors)
         # The steady clock: drives do not run on simulated time, so use_sim_time (allowed,
         # for the stamps) must not stop the state topics or /diagnostics.
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._state_timer = self.create_timer(1.0 / self.config.control_rate,
-                                              self._on_state_timer, clock=steady)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(self.config.diagnostics_period,
-                                             self._on_diagnostics, clock=steady)
-        status = self.controller.status()
-        self.get_logger().info(
-            f'{self.config.n_motors} motors on {self.config.interface}:{self.config.channel} '
-            f'({"simulated in this node" if self.simulator else "drives on the bus"}, '
-            f'{self._describe(status)}), bus load {self._stack.load.summary()}; '
-            f'on fault: {self.config.on_fault}')
+                                             self._on_diagnostics, clock=self._steady)
         if self.get_parameter('use_sim_time').value:
             self.get_logger().info('use_sim_time: stamps follow /clock; the control loop and '
                                    'the state topics run on the steady clock')
@@ -160,19 +214,43 @@ class ActuatorNode(Node):
     # --- state -----------------------------------------------------------------------------
 
     @property
+    def lifecycle_state(self) -> LifecycleState:
+        """The node's lifecycle state (a transition's own state while one runs)."""
+        return LifecycleState.parse(self._state_machine.current_state[1])
+
+    @property
+    def bus(self):
+        """Return the motor bus once configured (closed after cleanup), else None."""
+        return self._stack.bus if self._stack is not None else None
+
+    @property
+    def simulator(self):
+        """Return the simulated drives of ``actuation.simulate`` while configured, or None."""
+        return self._stack.simulator if self._stack is not None else None
+
+    @property
+    def controller(self):
+        """Return the control loop (MotorController) once configured, else None."""
+        return self._stack.controller if self._stack is not None else None
+
+    @property
+    def _open(self) -> bool:
+        return self._stack is not None and self._stack.is_open
+
+    @property
     def enabled(self) -> bool:
-        """True while the robot accepts commands (closed loop confirmed, not safe)."""
-        return self.controller.status().enabled
+        """True while the robot accepts commands (active, closed loop confirmed, not safe)."""
+        return self._active and self._open and self.controller.status().enabled
 
     @property
     def target(self) -> Optional[np.ndarray]:
         """Last valid target motor angles [rad], shape (n_motors,), or None (hold)."""
-        return self.controller.target
+        return self.controller.target if self._open else None
 
     @property
     def spool(self):
-        """The active spool mapping (``~/zero`` replaces it)."""
-        return self.controller.spool
+        """The active spool mapping (``~/zero`` replaces it; the configured one until open)."""
+        return self._stack.spool if self._stack is not None else self.config.spool
 
     @staticmethod
     def _describe(status: ControllerStatus) -> str:
@@ -185,6 +263,135 @@ class ActuatorNode(Node):
         # state itself): wake the diagnostics.
         self._state_changed.set()
 
+    def _not_active(self) -> str:
+        """Why commands and ~/enable are refused outside the active state."""
+        state = self.lifecycle_state
+        name = self.get_fully_qualified_name()
+        if state is LifecycleState.FINALIZED:
+            return f'{name} is finalized (shut down): restart it'
+        return (f'{name} is {state.value}, not active (lifecycle): ros2 lifecycle set {name} '
+                + ('configure, then activate' if not self._open else 'activate'))
+
+    def _not_configured(self) -> str:
+        name = self.get_fully_qualified_name()
+        return (f'{name} is {self.lifecycle_state.value}: its CAN bus is closed and it '
+                f'drives nothing (ros2 lifecycle set {name} configure)')
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        """``autostart``: configure, then activate; a failure raises its reason."""
+        self._raise_configure_error = True
+        try:
+            if self.trigger_configure() != _SUCCESS:
+                raise self._configure_error or RuntimeError(
+                    'configure failed (see the log above)')
+        finally:
+            self._raise_configure_error = False
+            self._configure_error = None
+        if self.trigger_activate() != _SUCCESS:
+            raise RuntimeError('activate failed (see the log above)')
+
+    def _current_config(self) -> ActuationConfig:
+        """Read the configuration from the parameters (``~/zero`` may have moved zero_angle)."""
+        return ActuationConfig.from_params(
+            {name: self.get_parameter('actuation.' + name).value
+             for name in self.config.to_params()})
+
+    @_transition
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        """Open the stack: bus-load check, simulator, motor bus, control loop; drives idle."""
+        stack = None
+        try:
+            config = self._current_config()
+            stack = ActuationStack(config, on_change=self._on_robot_state)
+            stack.open()
+        except Exception as exc:  # noqa: B902 - any reason fails the transition, named
+            if stack is not None:
+                stack.close()
+            self._configure_error = exc
+            if not self._raise_configure_error:     # autostart raises it instead
+                self.get_logger().error(f'configure failed, still unconfigured: {exc}')
+            return _FAILURE
+        self.config, self._stack = config, stack
+        self._state_timer = self.create_timer(1.0 / config.control_rate, self._on_state_timer,
+                                              clock=self._steady)
+        self.get_logger().info(
+            f'{config.n_motors} motors on {config.interface}:{config.channel} '
+            f'({"simulated in this node" if stack.simulator else "drives on the bus"}, '
+            f'drives idle until activate), bus load {stack.load.summary()}; '
+            f'on fault: {config.on_fault}')
+        self._state_changed.set()
+        return super().on_configure(state)
+
+    @_transition
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        """Accept commands, publish the state topics; enable with ``enable_on_start``."""
+        result = super().on_activate(state)           # the lifecycle publishers
+        if result != _SUCCESS:
+            return result
+        self._active = True
+        if self.config.enable_on_start:
+            try:
+                self.controller.enable()
+            except CommandRefused as exc:
+                self.get_logger().error(f'actuation.enable_on_start: {exc}')
+            except MotorBusError as exc:
+                self.get_logger().error(f'activate: the motor bus failed: {exc}')
+                return _ERROR
+        self.get_logger().info(f'active: {self._describe(self.controller.status())}')
+        self._state_changed.set()
+        return _SUCCESS
+
+    @_transition
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        """Refuse commands, stop the state topics, idle every drive (the bus stays open)."""
+        self._active = False
+        result = super().on_deactivate(state)
+        try:
+            message = self.controller.disable()
+        except MotorBusError as exc:
+            self.get_logger().error(f'deactivate: the motor bus failed: {exc}')
+            return _ERROR
+        self.get_logger().info(f'inactive: drives {message}')
+        self._state_changed.set()
+        return result
+
+    def _close_stack(self) -> None:
+        """Stop the state timer and close the stack (drives idle); keep it for drives_idle."""
+        self._active = False
+        for pub in (getattr(self, '_motor_pub', None), getattr(self, '_cable_pub', None)):
+            if pub is not None:
+                pub.on_deactivate(None)      # error processing and shutdown skip deactivate
+        if self._state_timer is not None:
+            self.destroy_timer(self._state_timer)
+            self._state_timer = None
+        if self._stack is not None:
+            self._stack.close()
+
+    @_transition
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        """Close the stack: control loop stopped, drives idle, bus closed, simulator stopped."""
+        self._close_stack()
+        self.get_logger().info('unconfigured: drives idle, CAN bus closed')
+        self._state_changed.set()
+        return super().on_cleanup(state)
+
+    @_transition
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        """From any state: close the stack, so the drives are left idle."""
+        self._close_stack()
+        return super().on_shutdown(state)
+
+    @_transition
+    def on_error(self, state: State) -> TransitionCallbackReturn:
+        """After a transition failed with an error: close the stack (drives idle)."""
+        self._close_stack()
+        self.get_logger().error(f'error processing (after {state.label}): drives idle, CAN '
+                                'bus closed; unconfigured')
+        self._state_changed.set()
+        return super().on_error(state)
+
     # --- commands --------------------------------------------------------------------------
 
     def _refuse(self, topic: str, reason: str) -> None:
@@ -193,6 +400,9 @@ class ActuatorNode(Node):
         self.get_logger().warning(self.last_refusal, throttle_duration_sec=1.0)
 
     def _accept(self, topic: str, msg: Float64MultiArray, command: Callable) -> None:
+        if not (self._active and self._open):
+            self._refuse(topic, self._not_active())
+            return
         try:
             # Only the control loop sends: setpoints go out at control_rate whatever the
             # topic rate, so the bus load stays what check_bus_load budgeted.
@@ -203,17 +413,19 @@ class ActuatorNode(Node):
             self.accepted_commands += 1
 
     def _on_motor_command(self, msg: Float64MultiArray) -> None:
-        self._accept(topics.MOTOR_COMMANDS, msg, self.controller.command_angles)
+        self._accept(topics.MOTOR_COMMANDS, msg, lambda v: self.controller.command_angles(v))
 
     def _on_length_command(self, msg: Float64MultiArray) -> None:
-        self._accept(topics.CABLE_LENGTH_COMMANDS, msg, self.controller.command_lengths)
+        self._accept(topics.CABLE_LENGTH_COMMANDS, msg,
+                     lambda v: self.controller.command_lengths(v))
 
     # --- timers ----------------------------------------------------------------------------
 
     def _on_state_timer(self) -> None:
-        if self.bus.closed:
+        if not self._open:
             return
-        self._publish_states()
+        if self._active:
+            self._publish_states()
         if self._state_changed.is_set():
             self._state_changed.clear()
             self._on_diagnostics()
@@ -254,87 +466,97 @@ class ActuatorNode(Node):
         msg.velocity = spool.velocities_to_length_rates([s.velocity for s in states]).tolist()
         self._cable_pub.publish(msg)
 
-    def _on_diagnostics(self) -> None:
-        if self.bus.closed:
-            return
+    def statuses(self) -> List[Status]:
+        """Return the statuses of the next ``/diagnostics`` message, typed, in order.
+
+        Once configured, each motor, the safety state and the CAN bus; then, always, the
+        lifecycle status (see :mod:`cdsm_ros.actuator_status`).
+        """
+        if not self._open:
+            return [self._lifecycle_status()]
+        out: List[Status] = []
         states, now, faults = self._snapshot()
         status = self.controller.status()
         proto = self.bus.protocol
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        # The fully qualified name: two arms in two namespaces must not collide here.
-        prefix = f'{self.get_fully_qualified_name()}: '
         for name, s in zip(self.motor_names, states):
             mine = [f for f in faults if f.node_id == s.node_id]
             mine += [f for f in status.faults if f.node_id == s.node_id
                      and f.kind is FaultKind.WRONG_STATE]
-            diag = DiagnosticStatus(name=prefix + name, hardware_id=f'can node {s.node_id}')
             if any(f.kind in (FaultKind.NO_HEARTBEAT, FaultKind.NO_ENCODER) for f in mine):
-                diag.level = DiagnosticStatus.STALE
+                level = Level.STALE
             elif mine:
-                diag.level = DiagnosticStatus.ERROR
+                level = Level.ERROR
             else:
-                diag.level = DiagnosticStatus.OK
-            diag.message = '; '.join(f.detail for f in mine) or (
-                'closed loop' if s.enabled else 'idle')
-            diag.values = [
-                KeyValue(key='node_id', value=str(s.node_id)),
-                KeyValue(key='axis_state', value=proto.describe_state(s.axis_state)),
-                KeyValue(key='axis_error', value=f'0x{s.axis_error:08X}'),
-                KeyValue(key='feedback_age_s', value=_age(s.age(now))),
-                KeyValue(key='heartbeat_age_s', value=_age(s.heartbeat_age(now))),
-                KeyValue(key='encoder_age_s', value=_age(s.encoder_age(now))),
-                KeyValue(key='position_rad', value=f'{s.position:.6f}'),
-            ]
-            array.status.append(diag)
+                level = Level.OK
+            out.append(MotorStatus(
+                name=name, level=level, hardware_id=f'can node {s.node_id}',
+                message='; '.join(f.detail for f in mine) or (
+                    'closed loop' if s.enabled else 'idle'),
+                node_id=s.node_id, axis_state=proto.describe_state(s.axis_state),
+                axis_error=s.axis_error, feedback_age_s=s.age(now),
+                heartbeat_age_s=s.heartbeat_age(now), encoder_age_s=s.encoder_age(now),
+                position_rad=s.position))
         # Safety first: a reader of the bus status (the trial runner) then knows the reason.
-        array.status.append(self._safety_status(prefix, status))
-        array.status.append(self._bus_status(prefix, status))
+        out.append(self._safety_status(status))
+        out.append(self._bus_status(status))
+        out.append(self._lifecycle_status())
+        return out
+
+    def _on_diagnostics(self) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        # The fully qualified name: two arms in two namespaces must not collide here.
+        fqn = self.get_fully_qualified_name()
+        array.status = [_to_msg(fqn, s) for s in self.statuses()]
         self._diag_pub.publish(array)
 
-    def _bus_status(self, prefix: str, status: ControllerStatus) -> DiagnosticStatus:
-        stats = self.bus.stats()
-        load = self._stack.load
-        bus = DiagnosticStatus(name=prefix + 'can bus',
-                               hardware_id=f'{self.config.interface}:{self.config.channel}')
-        bad = stats.send_failures or stats.receive_errors
-        bus.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
-        bus.message = (f'{stats.send_failures} send failures, {stats.receive_errors} receive '
-                       'errors' if bad else 'ok')
-        bus.values = [
-            KeyValue(key='load_fraction', value=f'{load.fraction:.4f}'),
-            KeyValue(key='bitrate', value=str(self.config.bitrate)),
-            KeyValue(key='send_failures', value=str(stats.send_failures)),
-            KeyValue(key='unknown_frames', value=str(stats.unknown_frames)),
-            KeyValue(key='bad_frames', value=str(stats.bad_frames)),
-            KeyValue(key='receive_errors', value=str(stats.receive_errors)),
-            KeyValue(key='rx_frames', value=str(stats.rx_frames)),
-            KeyValue(key='tx_frames', value=str(stats.tx_frames)),
-            KeyValue(key='refused_commands', value=str(self.refused_commands)),
-            KeyValue(key='enabled', value=str(status.enabled).lower()),
-        ]
-        return bus
+    def _lifecycle_status(self) -> LifecycleStatus:
+        state = self.lifecycle_state
+        name = self.get_fully_qualified_name()
+        if state is LifecycleState.ACTIVE:
+            return LifecycleStatus(level=Level.OK, message='active', state=state)
+        if state is LifecycleState.FINALIZED:
+            return LifecycleStatus(level=Level.WARN, state=state,
+                                   message='finalized: shut down, drives idle, CAN bus closed')
+        if self._open:
+            why = ('inactive: CAN bus open, drives idle, commands refused; ros2 lifecycle set '
+                   f'{name} activate')
+        else:
+            why = (f'{state.value}: CAN bus closed, no drive driven; ros2 lifecycle set {name} '
+                   'configure, then activate')
+        return LifecycleStatus(level=Level.WARN, message=why, state=state)
 
-    def _safety_status(self, prefix: str, status: ControllerStatus) -> DiagnosticStatus:
-        safety = DiagnosticStatus(name=prefix + 'safety', hardware_id='robot')
-        safety.level = (DiagnosticStatus.ERROR if status.state is RobotState.SAFE
-                        else DiagnosticStatus.OK)
-        safety.message = self._describe(status)
+    def _bus_status(self, status: ControllerStatus) -> BusStatus:
+        stats = self.bus.stats()
+        bad = stats.send_failures or stats.receive_errors
+        return BusStatus(
+            level=Level.WARN if bad else Level.OK,
+            message=(f'{stats.send_failures} send failures, {stats.receive_errors} receive '
+                     'errors' if bad else 'ok'),
+            hardware_id=f'{self.config.interface}:{self.config.channel}',
+            load_fraction=self._stack.load.fraction, bitrate=self.config.bitrate,
+            send_failures=stats.send_failures, unknown_frames=stats.unknown_frames,
+            bad_frames=stats.bad_frames, receive_errors=stats.receive_errors,
+            rx_frames=stats.rx_frames, tx_frames=stats.tx_frames,
+            refused_commands=self.refused_commands,
+            enabled=self._active and status.enabled)
+
+    def _safety_status(self, status: ControllerStatus) -> SafetyStatus:
         periods = self.controller.period_stats()
-        safety.values = [
-            KeyValue(key='state', value=status.state.value),
-            KeyValue(key='reason', value=status.reason),
-            KeyValue(key='on_fault', value=self.config.on_fault),
-            KeyValue(key='policy', value=POLICY),
-            KeyValue(key='control_period_p50_s', value=f'{periods["p50"]:.6f}'),
-            KeyValue(key='control_period_p99_s', value=f'{periods["p99"]:.6f}'),
-            KeyValue(key='control_period_max_s', value=f'{periods["max"]:.6f}'),
-        ]
-        return safety
+        return SafetyStatus(
+            level=Level.ERROR if status.state is RobotState.SAFE else Level.OK,
+            message=self._describe(status), hardware_id='robot', state=status.state,
+            reason=status.reason, on_fault=self.config.on_fault, policy=POLICY,
+            control_period_p50_s=periods['p50'], control_period_p99_s=periods['p99'],
+            control_period_max_s=periods['max'])
 
     # --- services --------------------------------------------------------------------------
 
-    def _answer(self, response, action: Callable[[], str]):
+    def _answer(self, response, action: Callable[[], str], needs_active: bool = False):
+        if not self._open or (needs_active and not self._active):
+            response.success = False
+            response.message = self._not_active() if needs_active else self._not_configured()
+            return response
         try:
             response.message = action()
             response.success = 'frames not sent' not in response.message
@@ -344,11 +566,11 @@ class ActuatorNode(Node):
         return response
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
-        return self._answer(response, self.controller.enable if request.data
-                            else self.controller.disable)
+        return self._answer(response, lambda: self.controller.enable() if request.data
+                            else self.controller.disable(), needs_active=True)
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response):
-        return self._answer(response, self.controller.stop)
+        return self._answer(response, lambda: self.controller.stop())
 
     def _on_zero(self, request: Trigger.Request, response: Trigger.Response):
         def zero() -> str:
@@ -382,37 +604,57 @@ class ActuatorNode(Node):
             self._storing_zero = False
 
     def _on_clear_errors(self, request: Trigger.Request, response: Trigger.Response):
-        return self._answer(response, self.controller.clear_errors)
+        return self._answer(response, lambda: self.controller.clear_errors())
 
     # --- lifetime --------------------------------------------------------------------------
 
     @property
     def drives_idle(self) -> bool:
-        """True once :meth:`close` has sent IDLE to every drive."""
-        return self.bus.idle_on_close if self._stack is not None else False
+        """True once :meth:`close` (or cleanup) has sent IDLE to every drive it opened.
+
+        True for a node that never opened its bus (it armed nothing); False while open.
+        """
+        if self._stack is None:
+            return True
+        return not self._stack.is_open and self._stack.idle_on_close
 
     def close(self) -> None:
-        """Stop the timers and the control loop, make the motors idle, stop the simulator.
+        """Shut down from any lifecycle state: drives idle, bus closed, simulator stopped.
 
-        Idempotent; the drives are idle when it returns.
+        Idempotent; the drives are idle when it returns (as far as IDLE reached them:
+        :attr:`drives_idle`).
         """
-        for timer in (getattr(self, '_state_timer', None), getattr(self, '_diag_timer', None)):
-            if timer is not None:
-                timer.cancel()
-        if self._stack is not None:
-            self._stack.close()
-        bridge = getattr(self, '_log_bridge', None)
+        if self.lifecycle_state in (LifecycleState.UNCONFIGURED, LifecycleState.INACTIVE,
+                                    LifecycleState.ACTIVE):
+            try:
+                self.trigger_shutdown()
+            except Exception as exc:  # noqa: B902 - the drives must be made idle anyway
+                self.get_logger().error(f'shutdown transition failed: {exc!r}')
+        self._close_stack()         # whatever the transition did (a no-op once closed)
+        timer = getattr(self, '_diag_timer', None)
+        if timer is not None:
+            timer.cancel()
+        bridge, self._log_bridge = getattr(self, '_log_bridge', None), None
         if bridge is not None:
             bridge.close()
 
     def destroy_node(self):
-        """Motors idle through the driver, then the ROS node goes."""
+        """Motors idle through the driver (the shutdown transition), then the ROS node goes."""
         self.close()
-        return super().destroy_node()
+        result = super().destroy_node()
+        # rclpy's lifecycle state machine holds the rcl node: until it goes (at garbage
+        # collection) the node lives on, and a new node of the same name gets no /rosout.
+        self._state_machine.destroy_when_not_in_use()
+        return result
 
 
-def _age(age: float) -> str:
-    return 'inf' if math.isinf(age) else f'{age:.4f}'
+def _to_msg(actuator: str, status: Status) -> DiagnosticStatus:
+    """Return one typed status as a ``diagnostic_msgs/DiagnosticStatus`` of ``actuator``."""
+    short = status.name if isinstance(status, MotorStatus) else status.SHORT
+    return DiagnosticStatus(
+        name=status_name(actuator, short), level=bytes([status.level.code]),
+        message=status.message, hardware_id=status.hardware_id,
+        values=[KeyValue(key=k, value=v) for k, v in status.to_values()])
 
 
 #: The parameters as the node declares them, for ``actuator_node --help`` (a test compares
@@ -421,6 +663,7 @@ HELP_PARAMETERS = {'actuator_node': [
     *spec_parameter_docs(ACTUATION, _FIXED),
     *spec_parameter_docs(ACTUATION, ['actuation.zero_angle'], read_only=False),
     *spec_parameter_docs(ROBOT, ['robot.cable_names'], read_only=True),
+    *spec_parameter_docs(ACTUATOR_NODE),
 ]}
 
 

@@ -12,10 +12,12 @@ handler would raise it wherever the interpreter is, e.g. inside rclpy's conversi
 message just taken, which then fails with a ``RuntimeError`` ("Unable to convert call
 argument") instead.
 
-The names of the actuator's ``/diagnostics`` statuses and keys that this client reads are
-defined here, once (:data:`MOTOR_KEYS`, :data:`BUS_KEYS`, :data:`SAFETY_KEYS`); a test runs a
-real :class:`~cdsm_ros.ros.actuator_node.ActuatorNode` and checks that each is published, so a
-rename on the actuator's side breaks a test rather than this client.
+The actuator's ``/diagnostics`` statuses are read as the typed statuses the actuator writes
+(:mod:`cdsm_ros.actuator_status`: one dataclass per status, its fields the keys), so a rename
+on the actuator's side renames them here too; a test runs a real
+:class:`~cdsm_ros.ros.actuator_node.ActuatorNode` and checks that each key this client reads
+(:data:`MOTOR_KEYS`, :data:`BUS_KEYS`, :data:`SAFETY_KEYS`) is published. The actuator's
+lifecycle state comes from its ``~/get_state`` service (:meth:`SuiteClient.lifecycle_state`).
 """
 
 from __future__ import annotations
@@ -28,8 +30,9 @@ import threading
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from lifecycle_msgs.srv import GetState
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import Log
 import rclpy
@@ -44,18 +47,21 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from cdsm_ros import topics
+from cdsm_ros.actuation.controller import RobotState
+from cdsm_ros.actuator_status import actuators_in as _actuators_in
+from cdsm_ros.actuator_status import ActuatorStatus, BusStatus, Level, LifecycleState
+from cdsm_ros.actuator_status import MotorStatus, parse_statuses, SafetyStatus
 
 #: Node name of the actuator whose services and diagnostics the client uses.
 ACTUATOR = 'actuator_node'
 
-#: Keys of the per-motor status ``'<actuator>: <motor name>'``.
-MOTOR_KEYS = ('node_id', 'axis_state', 'axis_error', 'feedback_age_s', 'heartbeat_age_s',
-              'encoder_age_s', 'position_rad')
-#: Name suffix and keys of the bus status ``'<actuator>: can bus'``.
-BUS_STATUS = 'can bus'
+#: Keys of the per-motor status ``'<actuator>: <motor name>'`` (all of them).
+MOTOR_KEYS = MotorStatus.keys()
+#: Name suffix and keys of the bus status ``'<actuator>: can bus'`` that this client reads.
+BUS_STATUS = BusStatus.SHORT
 BUS_KEYS = ('load_fraction', 'bitrate', 'send_failures', 'refused_commands', 'enabled')
-#: Name suffix and keys of the safety status ``'<actuator>: safety'``.
-SAFETY_STATUS = 'safety'
+#: Name suffix and keys of the safety status ``'<actuator>: safety'`` that this client reads.
+SAFETY_STATUS = SafetyStatus.SHORT
 SAFETY_KEYS = ('state', 'reason', 'control_period_p99_s')
 
 #: The actuator's service per verb: (service name, type, SetBool data or None).
@@ -92,9 +98,8 @@ REASON_WAIT = 0.5
 CLOCK_SLACK = 0.05
 #: How long ``status`` waits for the tip once the actuator's diagnostics are in [s].
 TIP_GRACE = 1.0
-
-_LEVELS = {DiagnosticStatus.OK: 'OK', DiagnosticStatus.WARN: 'WARN',
-           DiagnosticStatus.ERROR: 'ERROR', DiagnosticStatus.STALE: 'STALE'}
+#: How long ``snapshot`` waits for the lifecycle state once the diagnostics are in [s].
+LIFECYCLE_GRACE = 3.0
 
 
 class NoAnswer(TimeoutError):
@@ -128,64 +133,22 @@ def normalize_namespace(namespace: str) -> str:
 
 
 @dataclass(frozen=True)
-class MotorStatus:
-    """One motor as the actuator reports it (None: the key is missing)."""
-
-    name: str
-    level: str
-    message: str
-    node_id: Optional[str]
-    axis_state: Optional[str]
-    axis_error: Optional[str]
-    feedback_age_s: Optional[float]
-    heartbeat_age_s: Optional[float]
-    encoder_age_s: Optional[float]
-    position_rad: Optional[float]
-
-
-@dataclass(frozen=True)
-class BusStatus:
-    """The actuator's CAN bus status."""
-
-    level: str
-    message: str
-    hardware_id: str
-    load_fraction: Optional[float]
-    bitrate: Optional[int]
-    send_failures: Optional[int]
-    refused_commands: Optional[int]
-    enabled: Optional[bool]
-
-
-@dataclass(frozen=True)
-class SafetyStatus:
-    """The robot's safety state (``disabled``, ``enabled`` or ``safe``) and its reason."""
-
-    level: str
-    message: str
-    state: Optional[str]
-    reason: Optional[str]
-    control_period_p99_s: Optional[float]
-
-
-@dataclass(frozen=True)
-class ActuatorStatus:
-    """One /diagnostics message of one actuator, parsed."""
-
-    actuator: str
-    motors: Tuple[MotorStatus, ...]
-    bus: Optional[BusStatus]
-    safety: Optional[SafetyStatus]
-    received: float
-
-
-@dataclass(frozen=True)
 class TipPose:
     """The tip: position [m] and orientation (x, y, z, w) in ``frame_id``."""
 
     frame_id: str
     position: Tuple[float, float, float]
     orientation: Tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What :meth:`SuiteClient.snapshot` received (None: nothing came in time)."""
+
+    status: Optional[ActuatorStatus]
+    tip: Optional[TipPose]
+    others: List[str]
+    lifecycle: Optional[LifecycleState]
 
 
 @dataclass(frozen=True)
@@ -223,62 +186,19 @@ class MoveResult:
     elapsed: float
 
 
-def _float(values: Dict[str, str], key: str) -> Optional[float]:
-    try:
-        return float(values[key])
-    except (KeyError, ValueError):
-        return None
-
-
-def _int(values: Dict[str, str], key: str) -> Optional[int]:
-    try:
-        return int(values[key])
-    except (KeyError, ValueError):
-        return None
-
-
-def _bool(values: Dict[str, str], key: str) -> Optional[bool]:
-    return {'true': True, 'false': False}.get(values.get(key, '').lower())
-
-
 def parse_diagnostics(msg: DiagnosticArray, actuator: str,
                       received: float = 0.0) -> Optional[ActuatorStatus]:
-    """Pick the statuses of ``actuator`` (fully qualified name) out of ``msg``.
+    """Pick the statuses of ``actuator`` (fully qualified name) out of ``msg``, typed.
 
-    Returns None when ``msg`` has none of them.
+    Returns None when ``msg`` has none of them (see
+    :func:`cdsm_ros.actuator_status.parse_statuses`).
     """
-    prefix = f'{actuator}: '
-    motors: List[MotorStatus] = []
-    bus = safety = None
-    for status in msg.status:
-        if not status.name.startswith(prefix):
-            continue
-        short = status.name[len(prefix):]
-        values = {kv.key: kv.value for kv in status.values}
-        level = _LEVELS.get(status.level, str(status.level))
-        if short == BUS_STATUS:
-            bus = BusStatus(level, status.message, status.hardware_id,
-                            _float(values, 'load_fraction'), _int(values, 'bitrate'),
-                            _int(values, 'send_failures'), _int(values, 'refused_commands'),
-                            _bool(values, 'enabled'))
-        elif short == SAFETY_STATUS:
-            safety = SafetyStatus(level, status.message, values.get('state'),
-                                  values.get('reason'), _float(values, 'control_period_p99_s'))
-        else:
-            motors.append(MotorStatus(
-                short, level, status.message, values.get('node_id'), values.get('axis_state'),
-                values.get('axis_error'), _float(values, 'feedback_age_s'),
-                _float(values, 'heartbeat_age_s'), _float(values, 'encoder_age_s'),
-                _float(values, 'position_rad')))
-    if not motors and bus is None and safety is None:
-        return None
-    return ActuatorStatus(actuator, tuple(motors), bus, safety, received)
+    return parse_statuses(msg.status, actuator, received)
 
 
 def actuators_in(msg: DiagnosticArray) -> List[str]:
-    """Fully qualified names of the actuators with a bus status in ``msg``."""
-    suffix = f': {BUS_STATUS}'
-    return [s.name[:-len(suffix)] for s in msg.status if s.name.endswith(suffix)]
+    """Fully qualified names of the actuators with a lifecycle or bus status in ``msg``."""
+    return _actuators_in(msg.status)
 
 
 def tip_of(msg: PoseStamped) -> TipPose:
@@ -307,7 +227,7 @@ def summarize(topic: str, msg) -> str:
         groups: Dict[str, List[str]] = {}
         for s in msg.status:
             owner, sep, short = s.name.rpartition(': ')
-            text = f'{short if sep else s.name} {_LEVELS.get(s.level, s.level)}'
+            text = f'{short if sep else s.name} {Level.of(s.level) or s.level}'
             groups.setdefault(owner, []).append(f'{text} {s.message}'.rstrip())
         return ' || '.join((f'{owner}: ' if owner else '') + ' | '.join(items)
                            for owner, items in groups.items()) or 'no statuses'
@@ -438,6 +358,15 @@ class SuiteClient:
         response = self.call_service(name, srv_type, request, timeout)
         return ServiceAnswer(name, bool(response.success), response.message)
 
+    def lifecycle_state(self, timeout: float) -> Optional[LifecycleState]:
+        """Ask the actuator's lifecycle state (its ``~/get_state``); None: no answer in time."""
+        try:
+            response = self.call_service(f'{self.actuator}/get_state', GetState,
+                                         GetState.Request(), timeout)
+        except NoAnswer:
+            return None
+        return LifecycleState.parse(response.current_state.label)
+
     # --- diagnostics and the tip -----------------------------------------------------------
 
     def _diagnostics_sub(self, store: Callable[[DiagnosticArray], None]):
@@ -451,8 +380,20 @@ class SuiteClient:
         :data:`TIP_GRACE` s after the diagnostics (no tip is published while a drive is in
         doubt), and returns at ``timeout`` with whatever came.
         """
+        snap = self.snapshot(timeout, lifecycle=False)
+        return snap.status, snap.tip, snap.others
+
+    def snapshot(self, timeout: float, lifecycle: bool = True) -> 'Snapshot':
+        """Wait for the diagnostics, the tip and (``lifecycle``) the lifecycle state at once.
+
+        As :meth:`status`; the actuator's ``~/get_state`` is asked as soon as it is
+        discovered, and waited for at most :data:`LIFECYCLE_GRACE` s after the diagnostics.
+        """
         got: Dict[str, object] = {}
         others: List[str] = []
+        client = self.node.create_client(GetState, f'{self.actuator}/get_state') \
+            if lifecycle else None
+        calls: List[object] = []
 
         def on_diag(msg: DiagnosticArray) -> None:
             parsed = parse_diagnostics(msg, self.actuator, time.monotonic())
@@ -465,20 +406,36 @@ class SuiteClient:
         def on_tip(msg: PoseStamped) -> None:
             got['tip'] = tip_of(msg)
 
+        def answered() -> bool:
+            if client is None:
+                return True
+            if not calls and client.service_is_ready():
+                calls.append(client.call_async(GetState.Request()))
+            return bool(calls) and calls[0].done()
+
         subs = [self._diagnostics_sub(on_diag),
                 self.node.create_subscription(PoseStamped, topics.TIP_POSE, on_tip, 10)]
         try:
             deadline = time.monotonic() + timeout
 
             def done() -> bool:
-                if 'status' in got and 'tip' in got:
+                known = answered()
+                if 'status' in got and 'tip' in got and known:
                     return True
-                return 'first' in got and time.monotonic() > got['first'] + TIP_GRACE
+                if 'first' not in got:
+                    return False
+                waited = time.monotonic() - got['first']
+                return waited > TIP_GRACE and (known or waited > LIFECYCLE_GRACE)
             self.spin_until(done, deadline)
         finally:
             for sub in subs:
                 self.node.destroy_subscription(sub)
-        return got.get('status'), got.get('tip'), others
+            if client is not None:
+                self.node.destroy_client(client)
+        state = None
+        if calls and calls[0].done() and calls[0].result() is not None:
+            state = LifecycleState.parse(calls[0].result().current_state.label)
+        return Snapshot(got.get('status'), got.get('tip'), others, state)
 
     def wait_diagnostics(self, timeout: float) -> ActuatorStatus:
         """Wait for the actuator's next /diagnostics statuses and return them.
@@ -676,8 +633,8 @@ class SuiteClient:
                                       f'{d.bus.refused_commands}; see its log for why)')
                 for d in late:
                     if d.bus is not None and d.bus.enabled is False:
-                        why = (d.safety.reason if d.safety is not None and d.safety.state ==
-                               'safe' else 'its drives are disabled')
+                        why = (d.safety.reason if d.safety is not None and d.safety.state is
+                               RobotState.SAFE else 'its drives are disabled')
                         return result('refused', f'the actuator disabled its drives during '
                                       f'the move: {why}')
                 if all(abs(m - t) <= tolerance for m, t in zip(measured(), target)):

@@ -1,18 +1,22 @@
 """The trial runner node: plays a trial file on the running suite, then stops.
 
 It waits (up to ``start_timeout``) until the actuator subscribes to the command topics the
-trial uses, then (up to ``state_timeout``) for the actuator's ``/diagnostics`` and recent
-``motor_states``. It refuses to start when the actuator reports its drives disabled
-(``enabled: false`` in the ``'/<namespace>/<actuator_name>: can bus'`` status: call
-``~/enable``) or sends no diagnostics; it takes the measured motor angles (received within
+trial uses, then (up to ``state_timeout``) for the actuator's lifecycle state (its
+``~/get_state`` service, then its ``~/transition_event`` topic: ``lifecycle_msgs``), its
+``/diagnostics`` and recent ``motor_states``. It refuses to start when the actuator is not
+active (``ros2 lifecycle set /<actuator_name> activate``), reports its drives disabled (the
+``enabled`` key of its ``'/<namespace>/<actuator_name>: can bus'`` status, read as a typed
+:class:`~cdsm_ros.actuator_status.BusStatus`: call ``~/enable``) or sends no diagnostics; it
+takes the measured motor angles (received within
 ``state_max_age``) as the start of the first ramp (the zero angles if none arrive; a NaN
 angle is refused), then publishes the schedule's setpoint on ``motor_commands`` /
 ``cable_length_commands`` at ``publish_rate``. Every target was checked when the file was
 loaded (limits, spool range, model), so a bad trial never moves a motor. The trial fails
-when the actuator's ``refused_commands`` count grows, or its drives are disabled
-(``~/stop``, or the actuator's safe state after a drive fault: the error names its reason),
-while it plays; after the last setpoint it waits for one more diagnostics message to see the
-last commands accepted.
+when the actuator's ``refused_commands`` count grows, its drives are disabled (``~/stop``,
+or the actuator's safe state after a drive fault: the error names its reason), or it leaves
+the active lifecycle state, while it plays; after the last setpoint it waits for one more
+diagnostics message to see the last commands accepted. :attr:`TrialRunner.state` is a
+:class:`RunnerState`.
 
 When the first ramp starts it publishes the whole schedule once on ``trial/schedule``
 (``std_msgs/String``, JSON, transient-local: see :func:`schedule_json`), so a recording of
@@ -30,18 +34,24 @@ as the other nodes).
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 import time
 from typing import Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import TransitionEvent
+from lifecycle_msgs.srv import GetState
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
+from cdsm_ros.actuation.controller import RobotState
+from cdsm_ros.actuator_status import actuators_in, ActuatorStatus, BusStatus, LifecycleState
+from cdsm_ros.actuator_status import parse_statuses, status_name
 from cdsm_ros.params import TRIAL_RUNNER
 from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
 from cdsm_ros.ros.node_support import spec_parameter_docs
@@ -52,11 +62,18 @@ from cdsm_ros.topics import CABLE_LENGTH_COMMANDS, DIAGNOSTICS, MOTOR_COMMANDS, 
 from cdsm_ros.topics import TRIAL_SCHEDULE
 from cdsm_ros.trials import CABLE_LENGTHS, load_trial, MOTOR_ANGLES, Schedule, Setpoint
 from cdsm_ros.trials import Trial, TrialError, TrialLimits
+from cdsm_ros.trials.schedule import Phase
 
 #: The actuation parameters the limits need (the rest belong to the actuator node).
 LIMIT_PARAMS = ('motor_names', 'spool_radius', 'winding_sign', 'rest_length', 'zero_angle',
                 'angle_min', 'angle_max', 'velocity_limit')
 TOPIC_OF = {MOTOR_ANGLES: MOTOR_COMMANDS, CABLE_LENGTHS: CABLE_LENGTH_COMMANDS}
+#: Lifecycle states in which the actuator refuses commands, and what to do.
+_NOT_ACTIVE = {
+    LifecycleState.UNCONFIGURED: 'ros2 lifecycle set <node> configure, then activate',
+    LifecycleState.INACTIVE: 'ros2 lifecycle set <node> activate',
+    LifecycleState.FINALIZED: 'it has shut down: start it again',
+}
 #: ``format`` of the JSON on ``trial/schedule``.
 SCHEDULE_FORMAT = 'cdsm_ros/trial_schedule/1'
 #: QoS of ``trial/schedule``: one latched message, so a late subscriber (a recorder) gets it.
@@ -95,6 +112,19 @@ def schedule_json(schedule: Schedule, start_time_ns: int) -> str:
     return json.dumps({'format': SCHEDULE_FORMAT, 'name': schedule.trial.name,
                        'start_time_ns': int(start_time_ns), 'duration_s': schedule.duration,
                        'steps': steps})
+
+
+class RunnerState(str, enum.Enum):
+    """What a :class:`TrialRunner` is doing (a str: ``RunnerState.DONE == 'done'``)."""
+
+    WAITING = 'waiting'         # for the actuator: subscribed, active, enabled, measured
+    PLAYING = 'playing'         # publishing the schedule's setpoints
+    FINISHING = 'finishing'     # after the last setpoint: one more /diagnostics message
+    DONE = 'done'               # the whole trial was played
+    FAILED = 'failed'           # refused or stopped: see TrialRunner.error
+
+    def __str__(self) -> str:
+        return self.value
 
 
 class TrialRunner(Node):
@@ -169,16 +199,23 @@ class TrialRunner(Node):
         # motor name -> (position [rad], receive time [s]); only recent values start a ramp.
         self._measured: Dict[str, Tuple[float, float]] = {}
         self.create_subscription(JointState, MOTOR_STATES, self._on_states, 10)
-        # The actuator's bus status: (enabled, refused_commands, receive time [s]).
-        self._bus_status: Optional[Tuple[str, Optional[int], float]] = None
+        # The actuator's latest statuses with a bus status (so, configured), typed, with
+        # their receive time.
+        self._status: Optional[ActuatorStatus] = None
         self._other_actuators: List[str] = []
-        # The actuator's '<name>: safety' status (state, reason), latest first.
-        self._safety: Dict[str, str] = {}
         self._refused_at_start: Optional[int] = None
         self._done_at: Optional[float] = None
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, 10)
+        # The actuator's lifecycle state: asked once (~/get_state), then followed on
+        # ~/transition_event (an answer older than the last event does not count).
+        self.actuator_lifecycle: Optional[LifecycleState] = None
+        self._transitions = 0
+        self._get_state = self.create_client(GetState, f'{self._actuator_fqn}/get_state')
+        self._get_state_call = None
+        self.create_subscription(TransitionEvent, f'{self._actuator_fqn}/transition_event',
+                                 self._on_transition, 10)
         self.schedule: Optional[Schedule] = None
-        self.state = 'waiting'
+        self.state = RunnerState.WAITING
         self.error: Optional[str] = None
         self.last: Optional[Setpoint] = None
         self.published = 0
@@ -194,12 +231,12 @@ class TrialRunner(Node):
     @property
     def done(self) -> bool:
         """True once the trial has been played or has failed."""
-        return self.state in ('done', 'failed')
+        return self.state in (RunnerState.DONE, RunnerState.FAILED)
 
     @property
     def ok(self) -> bool:
         """True when the whole trial was played."""
-        return self.state == 'done'
+        return self.state is RunnerState.DONE
 
     @property
     def command_topics(self) -> List[str]:
@@ -215,31 +252,46 @@ class TrialRunner(Node):
             self._measured[name] = (float(position), now)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        want = f'{self._actuator_fqn}: can bus'
-        for status in msg.status:
-            if status.name == f'{self._actuator_fqn}: safety':
-                # The actuator's safe state, with its reason (a drive fault, a silence).
-                self._safety = {kv.key: kv.value for kv in status.values}
-                continue
-            if status.name != want:
-                if status.name.endswith(': can bus') and status.name not in \
-                        self._other_actuators:
-                    self._other_actuators.append(status.name)
-                continue
-            values = {kv.key: kv.value for kv in status.values}
-            try:
-                refused: Optional[int] = int(values.get('refused_commands', ''))
-            except ValueError:
-                refused = None
-            self._bus_status = (values.get('enabled', ''), refused, self._now())
-            if self.state in ('playing', 'finishing'):
-                self._check_playing()
+        parsed = parse_statuses(msg.status, self._actuator_fqn, self._now())
+        if parsed is None:
+            self._other_actuators.extend(a for a in actuators_in(msg.status)
+                                         if a not in self._other_actuators)
+            return
+        if parsed.bus is None:
+            return          # not configured: the lifecycle state says why
+        self._status = parsed
+        if self.state in (RunnerState.PLAYING, RunnerState.FINISHING):
+            self._check_playing()
+
+    def _on_transition(self, msg: TransitionEvent) -> None:
+        self._transitions += 1
+        self.actuator_lifecycle = state = LifecycleState.parse(msg.goal_state.label)
+        if self.state in (RunnerState.PLAYING, RunnerState.FINISHING) and \
+                state is not LifecycleState.ACTIVE:
+            self._fail(f'the actuator {self.actuator_name!r} left the active lifecycle state '
+                       f'while the trial played ({self._where()}; transition '
+                       f'{msg.transition.label!r} to {state}): the rest of the trial was not '
+                       'played')
+
+    def _ask_lifecycle(self) -> None:
+        if self._get_state_call is not None or not self._get_state.service_is_ready():
+            return
+        asked = self._transitions
+        self._get_state_call = self._get_state.call_async(GetState.Request())
+
+        def answered(future) -> None:
+            response = future.result()
+            if response is not None and self._transitions == asked:
+                self.actuator_lifecycle = LifecycleState.parse(response.current_state.label)
+        self._get_state_call.add_done_callback(answered)
 
     def _check_playing(self) -> None:
-        enabled, refused, received = self._bus_status
-        if enabled == 'false':
-            why = (f'it went to its safe state: {self._safety.get("reason")}'
-                   if self._safety.get('state') == 'safe' else '~/stop or ~/enable false?')
+        bus, safety = self._status.bus, self._status.safety
+        refused, received = bus.refused_commands, self._status.received
+        if bus.enabled is False:
+            why = (f'it went to its safe state: {safety.reason}'
+                   if safety is not None and safety.state is RobotState.SAFE
+                   else '~/stop or ~/enable false?')
             self._fail(f'the actuator {self.actuator_name!r} disabled its drives while the '
                        f'trial played ({self._where()}; {why}): the rest of the trial was '
                        'not played')
@@ -249,7 +301,7 @@ class TrialRunner(Node):
                        f'{refused - self._refused_at_start} command(s) while the trial played '
                        f'(refused_commands {self._refused_at_start} -> {refused}, '
                        f'{self._where()}): see its log for why')
-        elif self.state == 'finishing' and received > self._done_at:
+        elif self.state is RunnerState.FINISHING and received > self._done_at:
             self._finish()
 
     def _where(self) -> str:
@@ -258,7 +310,7 @@ class TrialRunner(Node):
     def _fail(self, reason: str) -> None:
         if self.done:
             return
-        self.state, self.error = 'failed', reason
+        self.state, self.error = RunnerState.FAILED, reason
         self._timer.cancel()
         self._log_begins()
         self.get_logger().error(reason)
@@ -275,15 +327,15 @@ class TrialRunner(Node):
 
     def _tick(self) -> None:
         now = self._now()
-        if self.state == 'waiting':
+        if self.state is RunnerState.WAITING:
             self._wait(now)
-        if self.state == 'finishing':
+        if self.state is RunnerState.FINISHING:
             if now - self._done_at > self.state_timeout:
                 self._fail(f'no /diagnostics from the actuator {self.actuator_name!r} within '
                            f'state_timeout = {self.state_timeout:g} s after the last setpoint: '
                            'cannot tell whether it accepted the last commands')
             return
-        if self.state != 'playing':
+        if self.state is not RunnerState.PLAYING:
             return
         sp = self.schedule.at(now - self._t0)
         msg = Float64MultiArray()
@@ -295,13 +347,13 @@ class TrialRunner(Node):
         self.last = sp
         if self._on_progress is not None:
             self._on_progress(sp)
-        if sp.phase == 'done':
+        if sp.phase is Phase.DONE:
             # Done once a diagnostics message received after the last setpoint shows it
             # accepted (refused_commands unchanged).
-            self.state, self._done_at = 'finishing', now
+            self.state, self._done_at = RunnerState.FINISHING, now
 
     def _finish(self) -> None:
-        self.state = 'done'
+        self.state = RunnerState.DONE
         self._timer.cancel()
         self._log_begins()
         self.get_logger().info(f'trial {self.trial.name!r} done: {self.published} '
@@ -319,19 +371,36 @@ class TrialRunner(Node):
             self._subscribed_at = now
         waited = now - self._subscribed_at
         timed_out = waited >= self.state_timeout
-        if self._bus_status is None:
+        self._ask_lifecycle()
+        lifecycle = self.actuator_lifecycle
+        if lifecycle in _NOT_ACTIVE:
+            self._fail(f'the actuator {self.actuator_name!r} is {lifecycle} (lifecycle state), '
+                       f'not active: it would refuse every command; {_NOT_ACTIVE[lifecycle]}'
+                       .replace('<node>', self._actuator_fqn))
+            return
+        if self._status is None:
             if timed_out:
                 others = (f'; /diagnostics has {self._other_actuators} (set actuator_name)'
                           if self._other_actuators else '')
-                self._fail(f'no /diagnostics status {self._actuator_fqn + ": can bus"!r} from '
+                name = status_name(self._actuator_fqn, BusStatus.SHORT)
+                self._fail(f'no /diagnostics status {name!r} from '
                            f'the actuator within state_timeout = {self.state_timeout:g} s (it '
                            'publishes one every actuation.diagnostics_period): cannot tell '
                            f'whether it accepts commands{others}')
             return
-        enabled, refused, _ = self._bus_status
-        if enabled != 'true':
+        if lifecycle is not LifecycleState.ACTIVE:
+            if timed_out:
+                self._fail(f'the actuator {self.actuator_name!r} is not active after '
+                           f'state_timeout = {self.state_timeout:g} s: '
+                           + (f'still {lifecycle} (lifecycle state)' if lifecycle else
+                              f'no answer from {self._get_state.srv_name} (lifecycle_msgs/'
+                              'GetState): is it a cdsm_ros actuator_node?'))
+            return
+        enabled, refused = self._status.bus.enabled, self._status.bus.refused_commands
+        if enabled is not True:
+            shown = {True: 'true', False: 'false', None: '?'}[enabled]
             self._fail(f'the actuator {self.actuator_name!r} reports its drives disabled '
-                       f'(enabled = {enabled!r}): it would refuse every command; call '
+                       f'(enabled = {shown!r}): it would refuse every command; call '
                        f'~/enable first (ros2 service call /{self.actuator_name}/enable '
                        "std_srvs/srv/SetBool '{data: true}')")
             return
@@ -361,7 +430,7 @@ class TrialRunner(Node):
             self._fail(str(exc))
             return
         self._refused_at_start = refused
-        self.state, self._t0 = 'playing', now
+        self.state, self._t0 = RunnerState.PLAYING, now
         self._schedule_pub.publish(String(data=schedule_json(
             self.schedule, int(round(now * 1e9)))))
 

@@ -8,12 +8,24 @@ from __future__ import annotations
 
 from bisect import bisect_right
 from dataclasses import dataclass
+import enum
 from typing import List, Optional
 
 import numpy as np
 
 from cdsm_ros.trials.limits import TrialLimits
 from cdsm_ros.trials.schema import MOTOR_ANGLES, Trial, TrialError
+
+
+class Phase(str, enum.Enum):
+    """Where a setpoint is in its step (a str: ``Phase.RAMP == 'ramp'``)."""
+
+    RAMP = 'ramp'
+    HOLD = 'hold'
+    DONE = 'done'           # past the end: the last target
+
+    def __str__(self) -> str:
+        return self.value
 
 
 @dataclass(frozen=True, eq=False)
@@ -28,8 +40,8 @@ class Setpoint:
         Number of explicit steps.
     label : str
         The step's label (``'step 3 (circle point 5/24)'``).
-    phase : str
-        ``'ramp'``, ``'hold'`` or ``'done'`` (past the end: the last target).
+    phase : Phase
+        ``RAMP``, ``HOLD`` or ``DONE`` (past the end: the last target).
     elapsed, phase_duration : float
         Seconds into the phase, and its length.
     kind : str
@@ -43,7 +55,7 @@ class Setpoint:
     step: int
     n_steps: int
     label: str
-    phase: str
+    phase: Phase
     elapsed: float
     phase_duration: float
     kind: str
@@ -52,7 +64,7 @@ class Setpoint:
 
     def progress(self) -> str:
         """One progress line, e.g. ``'step 3/8 hold 1.2/2.0 s'``."""
-        if self.phase == 'done':
+        if self.phase is Phase.DONE:
             return f'step {self.n_steps}/{self.n_steps} done'
         return (f'step {self.step}/{self.n_steps} {self.phase} '
                 f'{self.elapsed:.1f}/{self.phase_duration:.1f} s')
@@ -122,7 +134,7 @@ class Schedule:
         n = len(steps)
         if t >= self.duration:
             last = steps[-1]
-            return Setpoint(n, n, last.label, 'done', 0.0, 0.0, last.kind, last.angles,
+            return Setpoint(n, n, last.label, Phase.DONE, 0.0, 0.0, last.kind, last.angles,
                             last.values)
         i = max(0, bisect_right(self._begin, t) - 1)
         step = steps[i]
@@ -130,9 +142,9 @@ class Schedule:
         if local < step.ramp_time:
             frac = local / step.ramp_time
             angles = self._from[i] + frac * (step.angles - self._from[i])
-            return Setpoint(i + 1, n, step.label, 'ramp', local, step.ramp_time, step.kind,
+            return Setpoint(i + 1, n, step.label, Phase.RAMP, local, step.ramp_time, step.kind,
                             angles, self._values(step.kind, angles))
-        return Setpoint(i + 1, n, step.label, 'hold', local - step.ramp_time, step.hold_time,
+        return Setpoint(i + 1, n, step.label, Phase.HOLD, local - step.ramp_time, step.hold_time,
                         step.kind, step.angles, step.values)
 
     def hold_windows(self) -> List[tuple]:
