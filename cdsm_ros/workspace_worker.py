@@ -360,18 +360,22 @@ class WorkspaceWorker:
                                        stdout=subprocess.PIPE, start_new_session=True,
                                        env={**os.environ, **WORKER_ENV})
             self._process = process
+        jobs, replies = process.stdin, process.stdout
+        if jobs is None or replies is None:     # never with stdin=PIPE, stdout=PIPE
+            process.kill()
+            raise OSError('the worker process has no pipes')
         try:
-            pickle.dump(list(sys.path), process.stdin)
-            process.stdin.write(job)
-            process.stdin.close()
+            pickle.dump(list(sys.path), jobs)
+            jobs.write(job)
+            jobs.close()
         except OSError:
             pass                # it died already: told below by its exit status
         reply = None
         unreadable = None       # why a reply could not be read, if one could not
-        with process.stdout:
+        with replies:
             while reply is None:
                 try:
-                    message = pickle.load(process.stdout)
+                    message = pickle.load(replies)
                 except (EOFError, pickle.UnpicklingError):
                     break       # ended (or was killed) without a complete answer
                 except Exception as exc:    # noqa: B902 - e.g. a class unknown in this process
