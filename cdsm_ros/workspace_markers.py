@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import struct
-from typing import List, Mapping, Sequence, Tuple
+from typing import Any, Iterable, List, Mapping, Sequence, Tuple
 
 import numpy as np
 
@@ -70,7 +70,12 @@ class MarkerSpec:
     orientation: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
 
 
-def marker_specs(stats: Mapping[str, object], hull_triangles: np.ndarray) -> List[MarkerSpec]:
+def _three(values: Iterable[Any], scale: float = 1.0) -> Tuple[float, float, float]:
+    x, y, z = (scale * float(v) for v in values)
+    return x, y, z
+
+
+def marker_specs(stats: Mapping[str, Any], hull_triangles: np.ndarray) -> List[MarkerSpec]:
     """Return the ellipsoid and hull markers of a workspace result.
 
     Parameters
@@ -88,8 +93,8 @@ def marker_specs(stats: Mapping[str, object], hull_triangles: np.ndarray) -> Lis
         have one.
     """
     e = stats['ellipsoid']
-    centre = tuple(float(v) for v in e['center'])
-    diameters = tuple(2 * float(v) for v in e['semi_axes'])
+    centre = _three(e['center'])
+    diameters = _three(e['semi_axes'], 2.0)
     points = np.ascontiguousarray(np.asarray(hull_triangles, dtype=float).reshape(-1, 3))
     specs = [
         MarkerSpec('workspace/ellipsoid', 0, SPHERE, centre, diameters, (0.2, 0.6, 1.0, 0.15),
@@ -99,11 +104,11 @@ def marker_specs(stats: Mapping[str, object], hull_triangles: np.ndarray) -> Lis
     ]
     m = stats.get('mvee') or {}
     if m.get('rotation') is not None:
-        q = matrix_to_quaternion(np.asarray(m['rotation'], dtype=float))
+        qx, qy, qz, qw = (float(v) for v in matrix_to_quaternion(
+            np.asarray(m['rotation'], dtype=float)))
         specs.append(MarkerSpec(
-            'workspace/mvee', 2, SPHERE, tuple(float(v) for v in m['center']),
-            tuple(2 * float(v) for v in m['semi_axes']), (0.9, 0.2, 0.2, 0.12),
-            np.empty((0, 3)), tuple(float(v) for v in q)))
+            'workspace/mvee', 2, SPHERE, _three(m['center']), _three(m['semi_axes'], 2.0),
+            (0.9, 0.2, 0.2, 0.12), np.empty((0, 3)), (qx, qy, qz, qw)))
     return specs
 
 

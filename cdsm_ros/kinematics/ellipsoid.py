@@ -15,7 +15,7 @@ is that of its hull), so callers pass those.
 from __future__ import annotations
 
 from math import gamma
-from typing import Dict
+from typing import Any, Dict
 
 import numpy as np
 
@@ -27,7 +27,7 @@ MAX_ITERATIONS = 100_000
 
 
 def mvee(points: np.ndarray, tol: float = TOLERANCE,
-         max_iterations: int = MAX_ITERATIONS) -> Dict[str, object]:
+         max_iterations: int = MAX_ITERATIONS) -> Dict[str, Any]:
     """Return the minimum-volume enclosing ellipsoid of ``points``.
 
     Parameters

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import time
-from typing import Callable, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -65,7 +65,7 @@ class WorkspaceResult:
     """
 
     points: np.ndarray
-    stats: Dict[str, object]
+    stats: Dict[str, Any]         # JSON-ready: str, float, int, bool, None, lists, dicts
     hull_triangles: np.ndarray
 
 
