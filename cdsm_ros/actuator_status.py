@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, fields
 import enum
 import math
 from typing import Any, Callable, ClassVar, Dict, Iterable, List, Mapping, Optional, Tuple
+from typing import Type, TypeVar
 
 from cdsm_ros.actuation.controller import RobotState
 
@@ -122,18 +123,22 @@ _INT = (str, int)
 _TEXT = (str, str)
 
 
+_S = TypeVar('_S', bound='Status')
+
+
 @dataclass(frozen=True)
 class Status:
     """Common part of the statuses: level, message, hardware id; the keys are the subclass's.
 
     Every field made with :func:`_key` is a key of the status's ``values``, in field order,
-    named as the field. A key that is missing or does not parse reads as None.
+    named as the field. A key that is missing or does not parse reads as None, and so does
+    a level that is none of the four.
     """
 
     #: Short name of the status (after ``'<actuator>: '``); motors use their own names.
     SHORT: ClassVar[str] = ''
 
-    level: Level = Level.OK
+    level: Optional[Level] = Level.OK
     message: str = ''
     hardware_id: str = ''
 
@@ -152,7 +157,7 @@ class Status:
         return out
 
     @classmethod
-    def from_status(cls, status: Any, **extra) -> 'Status':
+    def from_status(cls: Type[_S], status: Any, **extra: Any) -> _S:
         """Read a ``diagnostic_msgs/DiagnosticStatus`` (by its attributes)."""
         values = {kv.key: kv.value for kv in status.values}
         parsed: Dict[str, Any] = {}
@@ -235,7 +240,8 @@ class ActuatorStatus:
 
 
 #: The named (non-motor) statuses by short name.
-NAMED: Mapping[str, type] = {c.SHORT: c for c in (LifecycleStatus, SafetyStatus, BusStatus)}
+NAMED: Mapping[str, Type[Status]] = {
+    c.SHORT: c for c in (LifecycleStatus, SafetyStatus, BusStatus)}
 
 
 def status_name(actuator: str, short: str) -> str:
@@ -262,9 +268,12 @@ def parse_statuses(statuses: Iterable[Any], actuator: str,
             motors.append(MotorStatus.from_status(status, name=short))
     if not motors and not named:
         return None
-    return ActuatorStatus(actuator, tuple(motors), named.get(BusStatus.SHORT),
-                          named.get(SafetyStatus.SHORT), received,
-                          named.get(LifecycleStatus.SHORT))
+
+    def named_as(cls: Type[_S]) -> Optional[_S]:
+        status = named.get(cls.SHORT)
+        return status if isinstance(status, cls) else None
+    return ActuatorStatus(actuator, tuple(motors), named_as(BusStatus), named_as(SafetyStatus),
+                          received, named_as(LifecycleStatus))
 
 
 def actuators_in(statuses: Iterable[Any]) -> List[str]:
