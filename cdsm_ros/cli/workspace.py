@@ -58,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
         from cdsm_ros.report.plots import plot_workspace
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)   # --plot out/ws.png
         plot_workspace(result, args.plot)
-        result.stats['plot'] = str(args.plot)
-    print_json(result.stats)
+    out = result.statistics.to_json()           # typed: a renamed statistic fails here
+    if args.plot:
+        out['plot'] = str(args.plot)
+    print_json(out)
     return 0

@@ -34,9 +34,10 @@ voxels
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import time
-from typing import Any, Callable, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, get_type_hints, List, Mapping, Optional, Tuple, Type
+from typing import TypeVar
 
 import numpy as np
 
@@ -50,6 +51,146 @@ from cdsm_ros.kinematics.pcc import section_transforms
 CHUNK = 200_000
 
 
+R = TypeVar('R', bound='JsonRecord')
+
+
+class JsonRecord:
+    """A dataclass whose JSON form is an object of its fields, in field order.
+
+    Nested records become nested objects; other values (numbers, strings, lists, None) are
+    taken as they are. :meth:`from_json` refuses a missing or unknown key, naming it: a key
+    renamed on one side fails at once instead of reading as absent.
+    """
+
+    def to_json(self) -> Dict[str, Any]:
+        """Return the JSON-ready dict (json.dumps writes the keys in field order)."""
+        return {f.name: value.to_json() if isinstance(value, JsonRecord) else value
+                for f in fields(self) for value in (getattr(self, f.name),)}
+
+    @classmethod
+    def from_json(cls: Type[R], data: Mapping[str, Any]) -> R:
+        """Build from the dict :meth:`to_json` makes (or ``json.loads`` of it).
+
+        Raises
+        ------
+        ValueError
+            A key missing or unknown (named, with the record's name).
+        """
+        names = [f.name for f in fields(cls)]
+        unknown, missing = set(data) - set(names), set(names) - set(data)
+        if unknown or missing:
+            raise ValueError(f'{cls.__name__}: unknown keys {sorted(unknown)}, missing keys '
+                             f'{sorted(missing)}')
+        hints = get_type_hints(cls)
+        return cls(**{name: hints[name].from_json(data[name])
+                      if isinstance(hints[name], type) and issubclass(hints[name], JsonRecord)
+                      else data[name] for name in names})
+
+
+@dataclass(frozen=True)
+class SampleCounts(JsonRecord):
+    """Samples: random interior, boundary grid, total, valid, geometrically impossible."""
+
+    interior: int
+    boundary: int
+    total: int
+    valid: int
+    impossible: int
+
+
+@dataclass(frozen=True)
+class Sampling(JsonRecord):
+    """How the actuator box was sampled; ``cable_length_min``/``_max`` [m] per cable."""
+
+    method: str
+    rng: str
+    seed: int
+    boundary_grid: int
+    source: str
+    cable_length_min: List[float]
+    cable_length_max: List[float]
+
+
+@dataclass(frozen=True)
+class Units(JsonRecord):
+    """The units of the statistics."""
+
+    length: str = 'm'
+    volume: str = 'm^3'
+
+
+@dataclass(frozen=True)
+class AxisAlignedEllipsoid(JsonRecord):
+    """:func:`ellipsoid_of`: centre (3,) [m], semi-axes (3,) [m], volume [m^3]."""
+
+    definition: str
+    center: List[float]
+    semi_axes: List[float]
+    volume: float
+
+
+@dataclass(frozen=True)
+class EnclosingEllipsoid(JsonRecord):
+    """:func:`mvee_of`: centre [m], matrix [1/m^2], semi-axes [m], rotation (None: flat)."""
+
+    definition: str
+    tolerance: float
+    hull_vertices: int
+    center: Optional[List[float]]
+    matrix: Optional[List[List[float]]]
+    semi_axes: Optional[List[float]]
+    rotation: Optional[List[List[float]]]
+    volume: float
+    iterations: int
+    converged: bool
+
+
+@dataclass(frozen=True)
+class HullStats(JsonRecord):
+    """Convex hull: volume [m^3] and number of faces."""
+
+    volume: float
+    faces: int
+
+
+@dataclass(frozen=True)
+class VoxelStats(JsonRecord):
+    """:func:`voxel_volume`: voxel edge [m], occupied voxels, their volume [m^3]."""
+
+    voxel_size: float
+    occupied: int
+    volume: float
+
+
+@dataclass(frozen=True)
+class Bounds(JsonRecord):
+    """Bounding box of the tip points: lowest and highest x, y, z [m]."""
+
+    min: List[float]  # noqa: A003 - the JSON key
+    max: List[float]  # noqa: A003 - the JSON key
+
+
+@dataclass(frozen=True)
+class WorkspaceStats(JsonRecord):
+    """The statistics of one workspace computation, typed (SI units).
+
+    :meth:`to_json` is the JSON of ``workspace_node``'s ``~/compute`` answer and of
+    ``cdsm workspace``; :meth:`from_json` reads it back.
+    """
+
+    samples: SampleCounts
+    sampling: Sampling
+    units: Units
+    reach: float
+    reach_point: List[float]
+    ellipsoid: AxisAlignedEllipsoid
+    mvee: EnclosingEllipsoid
+    convex_hull: HullStats
+    voxels: VoxelStats
+    bounds: Bounds
+    elapsed_s: float
+
+
 @dataclass(frozen=True)
 class WorkspaceResult:
     """Tip points and statistics of one workspace computation.
@@ -59,7 +200,8 @@ class WorkspaceResult:
     points : numpy.ndarray, shape (n_valid, 3)
         Tip positions [m] of the valid samples.
     stats : dict
-        JSON-ready statistics (see :func:`compute_workspace`), SI units.
+        The statistics in their JSON form (:meth:`WorkspaceStats.to_json`), SI units; what
+        the worker process sends and the service answers. :attr:`statistics` reads it typed.
     hull_triangles : numpy.ndarray, shape (n_faces, 3, 3)
         Corner points [m] of the convex hull's faces (empty when the points are flat).
     """
@@ -67,6 +209,11 @@ class WorkspaceResult:
     points: np.ndarray
     stats: Dict[str, Any]         # JSON-ready: str, float, int, bool, None, lists, dicts
     hull_triangles: np.ndarray
+
+    @property
+    def statistics(self) -> WorkspaceStats:
+        """The statistics, typed (ValueError for a dict of another shape)."""
+        return WorkspaceStats.from_json(self.stats)
 
 
 def _check_ranges(lower, upper, n_cables: int):
@@ -312,10 +459,10 @@ def compute_workspace(model: RobotModel, lower, upper, *, samples: int = 200_000
     Returns
     -------
     WorkspaceResult
-        Tip points and statistics. Statistics keys: ``samples`` (requested, boundary, total,
-        valid, impossible), ``sampling`` (method, seed, source, ranges), ``reach``,
-        ``reach_point``, ``ellipsoid``, ``mvee``, ``convex_hull``, ``voxels``, ``bounds``,
-        ``elapsed_s``; lengths in m, volumes in m^3.
+        Tip points and statistics (:class:`WorkspaceStats`, in their JSON form): ``samples``
+        (requested, boundary, total, valid, impossible), ``sampling`` (method, seed, source,
+        ranges), ``reach``, ``reach_point``, ``ellipsoid``, ``mvee``, ``convex_hull``,
+        ``voxels``, ``bounds``, ``elapsed_s``; lengths in m, volumes in m^3.
 
     Raises
     ------
@@ -341,23 +488,20 @@ def compute_workspace(model: RobotModel, lower, upper, *, samples: int = 200_000
     reach = np.linalg.norm(points, axis=1)
     best = int(np.argmax(reach))
     hull_volume, triangles = convex_hull(points)
-    stats = {
-        'samples': {'interior': int(samples), 'boundary': int(total - samples),
-                    'total': int(total), 'valid': int(points.shape[0]),
-                    'impossible': int(total - points.shape[0])},
-        'sampling': {
-            'method': 'uniform random interior + boundary grid of the cable length box',
-            'rng': 'numpy.random.default_rng (PCG64)', 'seed': int(seed),
-            'boundary_grid': int(boundary_grid), 'source': source,
-            'cable_length_min': lo.tolist(), 'cable_length_max': hi.tolist()},
-        'units': {'length': 'm', 'volume': 'm^3'},
-        'reach': float(reach[best]),
-        'reach_point': points[best].tolist(),
-        'ellipsoid': ellipsoid_of(points),
-        'mvee': mvee_of(triangles),
-        'convex_hull': {'volume': hull_volume, 'faces': int(triangles.shape[0])},
-        'voxels': voxel_volume(points, voxel_size),
-        'bounds': {'min': points.min(axis=0).tolist(), 'max': points.max(axis=0).tolist()},
-    }
-    stats['elapsed_s'] = time.perf_counter() - start
-    return WorkspaceResult(points, stats, triangles)
+    counts = SampleCounts(interior=int(samples), boundary=int(total - samples), total=int(total),
+                          valid=int(points.shape[0]), impossible=int(total - points.shape[0]))
+    sampling = Sampling(
+        method='uniform random interior + boundary grid of the cable length box',
+        rng='numpy.random.default_rng (PCG64)', seed=int(seed),
+        boundary_grid=int(boundary_grid), source=source, cable_length_min=lo.tolist(),
+        cable_length_max=hi.tolist())
+    ellipsoid = AxisAlignedEllipsoid.from_json(ellipsoid_of(points))
+    enclosing = EnclosingEllipsoid.from_json(mvee_of(triangles))
+    voxels = VoxelStats.from_json(voxel_volume(points, voxel_size))
+    bounds = Bounds(min=points.min(axis=0).tolist(), max=points.max(axis=0).tolist())
+    stats = WorkspaceStats(
+        samples=counts, sampling=sampling, units=Units(), reach=float(reach[best]),
+        reach_point=points[best].tolist(), ellipsoid=ellipsoid, mvee=enclosing,
+        convex_hull=HullStats(volume=hull_volume, faces=int(triangles.shape[0])),
+        voxels=voxels, bounds=bounds, elapsed_s=time.perf_counter() - start)
+    return WorkspaceResult(points, stats.to_json(), triangles)

@@ -330,12 +330,12 @@ class WorkspaceNode(Node):
         self._pub_markers.publish(stamp_marker_array(
             outcome.markers, outcome.marker_stamps, header.stamp.sec, header.stamp.nanosec))
         self.last_result = result
-        s = result.stats
+        s = result.statistics
         rss = f', peak RSS {outcome.peak_rss / 1e6:.0f} MB' if outcome.peak_rss else ''
         self.get_logger().info(
-            f"workspace: reach {s['reach']:.5f} m, hull {s['convex_hull']['volume']:.4g} m^3, "
-            f"ellipsoid {s['ellipsoid']['volume']:.4g} m^3 from {s['samples']['valid']} "
-            f"samples in {s['elapsed_s']:.2f} s (worker process {outcome.pid}{rss})")
+            f'workspace: reach {s.reach:.5f} m, hull {s.convex_hull.volume:.4g} m^3, '
+            f'ellipsoid {s.ellipsoid.volume:.4g} m^3 from {s.samples.valid} '
+            f'samples in {s.elapsed_s:.2f} s (worker process {outcome.pid}{rss})')
 
     async def _on_compute(self, request: Trigger.Request,
                           response: Trigger.Response) -> Trigger.Response:
@@ -343,6 +343,7 @@ class WorkspaceNode(Node):
         self._launch(future)
         outcome = await future      # the executor serves other callbacks meanwhile
         response.success = outcome.ok
+        # The statistics' JSON form (WorkspaceStats.to_json), as the worker sent it.
         response.message = json.dumps(outcome.result.stats if outcome.ok
                                       else {'error': outcome.error})
         return response
