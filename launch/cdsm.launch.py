@@ -20,6 +20,10 @@ frame_prefix : str (default '')
     namespaces do not collide in RViz.
 log_level : str (default info)
     debug | info | warn | error | fatal, for every node.
+autostart : bool (default true)
+    The actuator (a managed node, launch_ros ``LifecycleNode``) configures and activates
+    itself as it starts; false leaves it unconfigured: ``ros2 lifecycle set /actuator_node
+    configure``, then ``activate`` (its ``autostart`` parameter).
 
 When a CAN node (the actuator, or the simulator process) exits, the whole launch shuts
 down: a robot whose driver died must not go on looking alive (respawning it would re-arm
@@ -30,6 +34,7 @@ Example::
     ros2 launch cdsm_ros cdsm.launch.py
     ros2 launch cdsm_ros cdsm.launch.py namespace:=arm1 frame_prefix:=arm1/
     ros2 launch cdsm_ros cdsm.launch.py use_sim:=false     # config/cdsm_hardware.yaml, can0
+    ros2 launch cdsm_ros cdsm.launch.py autostart:=false   # then: ros2 lifecycle set ...
 """
 
 import os
@@ -38,9 +43,21 @@ from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
 
 _TRUE = ('true', '1', 'yes', 'on')
+
+
+def _stop_the_suite(context, *args, **kwargs):
+    """Shut the launch down when a CAN node exits, unless it is shutting down already.
+
+    A second Shutdown during the first one (Ctrl-C stops the nodes, and their exits would
+    ask again) makes launch_ros shut its ROS adapter (the LifecycleNode's) down twice: an
+    exception and exit status 1.
+    """
+    if context.is_shutdown:
+        return []
+    return [Shutdown(reason='a CAN node exited: the whole suite stops')]
 
 
 def _nodes(context, *args, **kwargs):
@@ -53,15 +70,21 @@ def _nodes(context, *args, **kwargs):
     namespace = LaunchConfiguration('namespace').perform(context)
     prefix = {'frame_prefix': LaunchConfiguration('frame_prefix').perform(context)}
     level = LaunchConfiguration('log_level').perform(context)
+    autostart = LaunchConfiguration('autostart').perform(context).strip().lower() in _TRUE
 
     def node(executable, extra=(), on_exit=None):
-        return Node(package='cdsm_ros', executable=executable, name=executable,
-                    namespace=namespace, parameters=[params, *extra], output='screen',
-                    arguments=['--ros-args', '--log-level', level],
-                    # No ANSI colour codes in the launch log files.
-                    additional_env={'RCUTILS_COLORIZED_OUTPUT': '0'}, on_exit=on_exit)
+        # The actuator is a managed node: launch_ros follows its transitions (and can send
+        # it ChangeState events); its own autostart parameter makes the first ones.
+        action = LifecycleNode if executable == 'actuator_node' else Node
+        if action is LifecycleNode:
+            extra = [*extra, {'autostart': autostart}]
+        return action(package='cdsm_ros', executable=executable, name=executable,
+                      namespace=namespace, parameters=[params, *extra], output='screen',
+                      arguments=['--ros-args', '--log-level', level],
+                      # No ANSI colour codes in the launch log files.
+                      additional_env={'RCUTILS_COLORIZED_OUTPUT': '0'}, on_exit=on_exit)
 
-    stop = [Shutdown(reason='a CAN node exited: the whole suite stops')]
+    stop = [OpaqueFunction(function=_stop_the_suite)]
     if not use_sim:
         actuators = [node('actuator_node', [{'actuation.simulate': False}], stop)]
     elif not channel:
@@ -92,5 +115,9 @@ def generate_launch_description() -> LaunchDescription:
                               description='prefix of every frame id (e.g. arm1/)'),
         DeclareLaunchArgument('log_level', default_value='info',
                               description='debug | info | warn | error | fatal'),
+        DeclareLaunchArgument('autostart', default_value='true',
+                              description='the actuator configures and activates itself '
+                                          '(false: unconfigured until ros2 lifecycle set '
+                                          '/actuator_node configure)'),
         OpaqueFunction(function=_nodes),
     ])
