@@ -36,8 +36,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 import time
-from typing import Any, Callable, Dict, get_type_hints, List, Mapping, Optional, Tuple, Type
-from typing import TypeVar
+from typing import Any, Callable, ClassVar, Dict, get_type_hints, List, Mapping, Optional
+from typing import Tuple, Type, TypeVar
 
 import numpy as np
 
@@ -61,6 +61,8 @@ class JsonRecord:
     taken as they are. :meth:`from_json` refuses a missing or unknown key, naming it: a key
     renamed on one side fails at once instead of reading as absent.
     """
+
+    __dataclass_fields__: ClassVar[Dict[str, Any]]      # set by @dataclass on each record
 
     def to_json(self) -> Dict[str, Any]:
         """Return the JSON-ready dict (json.dumps writes the keys in field order)."""
