@@ -1,7 +1,8 @@
 """Workspace computations that fail in the worker process, for the tests.
 
 Module-level functions, so that ``WorkspaceWorker(compute=...)`` can send them to the worker
-process by reference (the fork server imports this module from the test directory).
+process by reference (the worker imports this module from the test directory, on the
+``sys.path`` its owner sends).
 """
 
 import os
