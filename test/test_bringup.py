@@ -14,12 +14,18 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from test_shutdown import assert_clean, Command, new_domain
+from test_shutdown import assert_clean, BAD_OUTPUT, Command, new_domain
 
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.paper import PAPER_TABLE_1
+from cdsm_ros.ros import bringup
+from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes, NODE_NAMES
+from cdsm_ros.ros.kinematics_node import KinematicsNode
+from cdsm_ros.ros.motor_sim_node import MotorSimNode
+from cdsm_ros.ros.runtime import NodeThreadsExecutor
+from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 BIN = Path(sys.prefix) / 'bin'
 
@@ -78,8 +84,9 @@ def test_workspace_service_under_bringup(ros, suite):
 
 
 def test_bringup_executable_stops_cleanly_on_sigint():
-    # Ctrl-C as the kinematics node logs its start-up line, i.e. while the workspace node is
-    # still being created (it used to be refused by a context rclpy's handler had shut down).
+    # Ctrl-C once the kinematics node has logged its start-up line: whether the workspace node
+    # is still being created or the suite already serves is down to timing (a few ms either
+    # way), so each of those moments is hit for sure by the in-process test below.
     channel = f'exe_{uuid.uuid4().hex}'
     argv = [BIN / 'bringup', '--ros-args', '-p', f'actuation.channel:={channel}',
             '-p', 'workspace.compute_on_start:=false']
@@ -87,6 +94,41 @@ def test_bringup_executable_stops_cleanly_on_sigint():
         cmd.wait_for('cable_1', 30)      # the kinematics node's start-up line
         cmd.send(signal.SIGINT)
         assert_clean(cmd, 'bringup: stopped; drives idle')
+
+
+#: The moments of a bringup that a signal can hit: while each node is created, and serving.
+STEPS = {'motor_sim_node': MotorSimNode.__init__, 'actuator_node': ActuatorNode.__init__,
+         'kinematics_node': KinematicsNode.__init__, 'workspace_node': WorkspaceNode.__init__,
+         'serving': NodeThreadsExecutor.spin_once}
+
+
+@pytest.mark.parametrize('step', list(STEPS))
+def test_sigint_at_each_step_of_bringup_stops_it_in_order(step, capfd):
+    # bringup's main in this process, and a real SIGINT to it as the main thread enters the
+    # step (sys.setprofile sees the call): the moment is exact, not a race with the output
+    # of a subprocess. The signal only sets the runtime's flag; the nodes still being made
+    # are made, then executor, nodes and context go down with the drives idle.
+    code = STEPS[step].__code__
+    sent = []
+
+    def at_step(frame, event, arg) -> None:
+        if event == 'call' and frame.f_code is code and not sent:
+            sent.append(step)
+            os.kill(os.getpid(), signal.SIGINT)
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    sys.setprofile(at_step)
+    try:
+        status = bringup.main(['--ros-args', '-p', f'actuation.channel:=step_{uuid.uuid4().hex}',
+                               '-p', 'workspace.compute_on_start:=false'])
+    finally:
+        sys.setprofile(None)
+        for signum, handler in handlers.items():     # it leaves them ignored, as it exits
+            signal.signal(signum, handler)
+    err = capfd.readouterr().err
+    assert sent == [step] and status == 0, err
+    assert err.count('bringup: stopped; drives idle') == 1, err
+    for bad in BAD_OUTPUT:
+        assert bad not in err, err
 
 
 def test_cdsm_run_once_reproduces_the_paper(tmp_path):
