@@ -298,7 +298,7 @@ def drives_idle(nodes: Sequence[Node]) -> Optional[bool]:
 
 
 def report_drives(name: str, nodes: Sequence[Node]) -> None:
-    """Print ``'<name>: stopped; drives idle'`` on stderr if ``nodes`` had an actuator.
+    """Print ``'<name>: stopped; drives idle'`` on stderr if a node owned drives.
 
     The one line every command that owns the drives prints as it ends (after
     :func:`shutdown`), whatever ended it: a signal, the end of the job, an error.
