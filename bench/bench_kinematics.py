@@ -2,7 +2,7 @@
 
 Ratios (higher is better), no absolute thresholds:
 
-- ``vectorised_speedup``: samples/s of one batched call of ``solve_lengths`` +
+- ``vectorised_speedup``: samples/s of one batched call of ``configuration_with_validity`` +
   ``section_transforms`` over samples/s of the same functions called once per sample (the
   loop a naive implementation would run), for one and for three sections;
 - ``workspace_chunk_memory``: peak traced memory of ``compute_workspace`` on N samples over
@@ -21,7 +21,7 @@ import tracemalloc
 import numpy as np
 
 from cdsm_ros.kinematics.cables import CableGeometry, lengths_from_configuration
-from cdsm_ros.kinematics.cables import solve_lengths
+from cdsm_ros.kinematics.cables import configuration_with_validity
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.pcc import Configuration, section_transforms
 from cdsm_ros.kinematics.workspace import CHUNK, compute_workspace
@@ -49,12 +49,12 @@ def speedup(geometry: CableGeometry, samples: int, loop_samples: int) -> dict:
     q = _lengths(geometry, samples)
 
     def batched():
-        config, _ = solve_lengths(q, geometry)
+        config, _ = configuration_with_validity(q, geometry)
         section_transforms(config)
 
     def looped():
         for row in q[:loop_samples]:
-            config, _ = solve_lengths(row, geometry)
+            config, _ = configuration_with_validity(row, geometry)
             section_transforms(config)
     vec, loop = _rate(batched, samples), _rate(looped, loop_samples)
     return {'sections': geometry.n_sections, 'batched_samples_per_s': vec,

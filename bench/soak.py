@@ -158,7 +158,8 @@ def run_soak(duration: float, seed: int = 0, healthy: tuple = (2.0, 6.0),
         published = lost = refused_healthy = 0
         while time.monotonic() - t0 < duration:
             # A healthy phase: play the trial from where the drives are.
-            schedule = Schedule(trial, limits, start_angles=actuator.bus.positions()[0])
+            schedule = Schedule(trial, limits, start_angles=(
+                actuator.bus.positions_and_velocities()[0]))
             begin = time.monotonic()
             phase_end = begin + rng.uniform(*healthy)
             accepted0, refused0 = actuator.accepted_commands, actuator.refused_commands

@@ -1,24 +1,8 @@
-"""Names and types of every topic of the suite.
+"""Names and types of every topic of the suite: the one table of them.
 
-The one list that the nodes, the recorder and the report share. Topic names are relative
-(they follow the namespace); ``/diagnostics`` is absolute by ROS convention.
-
-=========================  ===============================  ==========================
-name                       type                             published by
-=========================  ===============================  ==========================
-motor_commands             std_msgs/Float64MultiArray       user / trial runner [rad]
-cable_length_commands      std_msgs/Float64MultiArray       user / trial runner [m]
-motor_states               sensor_msgs/JointState           actuator_node [rad, rad/s]
-cable_lengths              sensor_msgs/JointState           actuator_node [m, m/s]
-tip_pose                   geometry_msgs/PoseStamped        kinematics_node [m]
-backbone                   nav_msgs/Path                    kinematics_node [m]
-configuration              sensor_msgs/JointState           kinematics_node (see below)
-markers                    visualization_msgs/MarkerArray   kinematics_node
-workspace/points           sensor_msgs/PointCloud2          workspace_node [m]
-workspace/markers          visualization_msgs/MarkerArray   workspace_node
-/diagnostics               diagnostic_msgs/DiagnosticArray  actuator_node
-trial/schedule             std_msgs/String                  trial runner (see below)
-=========================  ===============================  ==========================
+The nodes, the recorder and the report take their names from here, and ``test_topics``
+checks the README's Interfaces table against :data:`TOPICS`. Topic names are relative (they
+follow the namespace); ``/diagnostics`` is absolute by ROS convention.
 
 ``configuration`` carries, per section k (1-based), four named entries in ``position``:
 ``section_<k>/arc_length`` [m], ``section_<k>/curvature`` [1/m],
@@ -33,7 +17,7 @@ runner's clock, the clock of a bag's receive times) and per step its ``label``, 
 (see :func:`cdsm_ros.ros.trial_runner.schedule_json`).
 """
 
-from typing import List
+from typing import Dict, List, NamedTuple, Tuple
 
 MOTOR_COMMANDS = 'motor_commands'
 CABLE_LENGTH_COMMANDS = 'cable_length_commands'
@@ -51,22 +35,37 @@ TRIAL_SCHEDULE = 'trial/schedule'
 #: Fields of the configuration topic, per section, in order.
 CONFIGURATION_FIELDS = ('arc_length', 'curvature', 'bending_plane', 'bend_angle')
 
-#: Topic -> type (``pkg/msg/Type``) of everything the suite publishes or is commanded with;
-#: the default topic set of ``cdsm record``.
-SUITE_TOPICS = {
-    MOTOR_COMMANDS: 'std_msgs/msg/Float64MultiArray',
-    CABLE_LENGTH_COMMANDS: 'std_msgs/msg/Float64MultiArray',
-    MOTOR_STATES: 'sensor_msgs/msg/JointState',
-    CABLE_LENGTHS: 'sensor_msgs/msg/JointState',
-    TIP_POSE: 'geometry_msgs/msg/PoseStamped',
-    BACKBONE: 'nav_msgs/msg/Path',
-    CONFIGURATION: 'sensor_msgs/msg/JointState',
-    MARKERS: 'visualization_msgs/msg/MarkerArray',
-    WORKSPACE_POINTS: 'sensor_msgs/msg/PointCloud2',
-    WORKSPACE_MARKERS: 'visualization_msgs/msg/MarkerArray',
-    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
-    TRIAL_SCHEDULE: 'std_msgs/msg/String',
-}
+
+class Topic(NamedTuple):
+    """One topic of the suite: its name, type and the suite's nodes on each end."""
+
+    name: str
+    msg_type: str                     # pkg/msg/Type
+    publishers: Tuple[str, ...]       # nodes of the suite (or 'user')
+    subscribers: Tuple[str, ...]
+
+
+_ACT, _KIN, _WS, _TRIAL = 'actuator_node', 'kinematics_node', 'workspace_node', 'trial_runner'
+
+#: Every topic the suite publishes or is commanded with, in the README's order.
+TOPICS: Tuple[Topic, ...] = (
+    Topic(MOTOR_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
+    Topic(CABLE_LENGTH_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
+    Topic(MOTOR_STATES, 'sensor_msgs/msg/JointState', (_ACT,), (_TRIAL,)),
+    Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN,)),
+    Topic(TIP_POSE, 'geometry_msgs/msg/PoseStamped', (_KIN,), ()),
+    Topic(BACKBONE, 'nav_msgs/msg/Path', (_KIN,), ()),
+    Topic(CONFIGURATION, 'sensor_msgs/msg/JointState', (_KIN,), ()),
+    Topic(MARKERS, 'visualization_msgs/msg/MarkerArray', (_KIN,), ()),
+    Topic(WORKSPACE_POINTS, 'sensor_msgs/msg/PointCloud2', (_WS,), ()),
+    Topic(WORKSPACE_MARKERS, 'visualization_msgs/msg/MarkerArray', (_WS,), ()),
+    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', (_ACT,), (_TRIAL,)),
+    Topic(TRIAL_SCHEDULE, 'std_msgs/msg/String', (_TRIAL,), ()),
+)
+
+#: Topic -> type (``pkg/msg/Type``) of :data:`TOPICS`: the default topic set of ``cdsm
+#: record``.
+SUITE_TOPICS: Dict[str, str] = {t.name: t.msg_type for t in TOPICS}
 
 
 def configuration_names(n_sections: int) -> List[str]:

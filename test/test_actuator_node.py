@@ -310,7 +310,8 @@ def test_zero_six_times_at_the_limit_cannot_wind_past_it(rig):
                            what='the drives at the top of the allowed range')
         # The host zeroes on what the drives *report*: wait for the report of the arrival
         # (a report from the moment of a small overshoot past the limit is refused).
-        rig.ros.spin_until(lambda: np.allclose(rig.node.bus.positions()[0], hi, atol=1e-5)
+        rig.ros.spin_until(lambda: np.allclose(rig.node.bus.positions_and_velocities()[0], hi,
+                                               atol=1e-5)
                            and not rig.node.bus.stale(), what='the arrival reported')
         assert rig.call('zero').success
     assert np.all(rig.sim_positions() <= 2.0 + 1e-6)

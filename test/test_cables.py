@@ -7,8 +7,8 @@ from numpy.testing import assert_allclose
 import pytest
 
 from cdsm_ros.kinematics.cables import CableGeometry, configuration_from_lengths
-from cdsm_ros.kinematics.cables import geometry_from_params, lengths_from_configuration
-from cdsm_ros.kinematics.cables import solve_lengths
+from cdsm_ros.kinematics.cables import configuration_with_validity, geometry_from_params
+from cdsm_ros.kinematics.cables import lengths_from_configuration
 from cdsm_ros.kinematics.pcc import Configuration, section_transforms
 
 D = 0.020
@@ -32,7 +32,7 @@ cable = st.floats(0.06, 0.11)
 
 @given(cable, cable, cable)
 def test_three_cables_agree_with_paper_equations(l1, l2, l3):
-    config, valid = solve_lengths([l1, l2, l3], CableGeometry.paper(D))
+    config, valid = configuration_with_validity([l1, l2, l3], CableGeometry.paper(D))
     assume(valid)
     kappa, phi, length = paper_equations(l1, l2, l3, D)
     assert_allclose(config.arc_length[0], length, rtol=1e-14)
@@ -125,7 +125,7 @@ def test_pose_continuous_through_equal_cables(e1, e2):
 def test_millions_of_samples_in_one_call():
     rng = np.random.default_rng(0)
     q = rng.uniform(0.075, 0.095, (1000, 1000, 3))
-    config, valid = solve_lengths(q, CableGeometry.paper(D))
+    config, valid = configuration_with_validity(q, CableGeometry.paper(D))
     assert config.curvature.shape == (1000, 1000, 1) and valid.shape == (1000, 1000)
     assert valid.all()
     i = (123, 456)
@@ -218,4 +218,4 @@ def test_refused_geometry_magnitudes(args, match):
 
 def test_lengths_above_the_maximum_are_refused_by_the_lenient_solve_too():
     with pytest.raises(ValueError, match=r'cable length L3 = 1e\+300 m is not allowed'):
-        solve_lengths([0.085, 0.085, 1e300], CableGeometry.paper(D))
+        configuration_with_validity([0.085, 0.085, 1e300], CableGeometry.paper(D))

@@ -1,6 +1,6 @@
 """The actuator as a managed (lifecycle) node: every transition, through its ROS services.
 
-The drives are a :class:`~cdsm_ros.actuation.sim.MotorSimulator` of the test's own, on a
+The drives are a :class:`~cdsm_ros.actuation.odrive_sim.ODriveSimulator` of the test's own, on a
 virtual channel of its own (``actuation.simulate: false``, as under bringup): they outlive
 the node's bus, so what each transition leaves them in can be seen. The transitions go
 through the node's ``~/change_state`` service, as ``ros2 lifecycle set`` sends them.
@@ -20,7 +20,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 from test_actuator_node import FAST
 
-from cdsm_ros.actuation import MotorSimulator
+from cdsm_ros.actuation import ODriveSimulator
 from cdsm_ros.actuation.protocols.odrive import AxisState
 from cdsm_ros.actuator_status import LifecycleState, parse_statuses
 from cdsm_ros.ros.actuator_node import ActuatorNode
@@ -34,9 +34,9 @@ class Managed:
     def __init__(self, ros, **params):
         self.ros = ros
         self.channel = f'lifecycle-{uuid.uuid4().hex}'
-        self.sim = MotorSimulator(IDS, channel=self.channel, interface='virtual',
-                                  encoder_rate=FAST['actuation.encoder_rate'],
-                                  heartbeat_rate=FAST['actuation.heartbeat_rate'])
+        self.sim = ODriveSimulator(IDS, channel=self.channel, interface='virtual',
+                                   encoder_rate=FAST['actuation.encoder_rate'],
+                                   heartbeat_rate=FAST['actuation.heartbeat_rate'])
         values = {'actuation.channel': self.channel, 'actuation.simulate': False,
                   'autostart': False, **FAST, **params}
         self.node = ros.add(ActuatorNode(context=ros.context,

@@ -1,4 +1,4 @@
-"""MotorBus against MotorSimulator on a private virtual channel per test."""
+"""MotorBus against ODriveSimulator on a private virtual channel per test."""
 
 import math
 import struct
@@ -14,9 +14,9 @@ from waits import wait_until
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.errors import ConfigError, MotorBusError
 from cdsm_ros.actuation.motor_bus import MotorBus
+from cdsm_ros.actuation.odrive_sim import ODriveSimulator
 from cdsm_ros.actuation.protocols import odrive
 from cdsm_ros.actuation.protocols.odrive import AxisState, ODriveError
-from cdsm_ros.actuation.sim import MotorSimulator
 
 IDS = (1, 2, 3)
 TIMEOUT = 0.5  # s, feedback timeout of the bus under test (short, yet far above load jitter)
@@ -29,9 +29,9 @@ def channel():
 
 @pytest.fixture
 def sim(channel):
-    s = MotorSimulator(IDS, channel=channel, tick=0.002, encoder_rate=200.0,
-                       heartbeat_rate=50.0, initial_positions=[0.1, -0.2, 0.3],
-                       velocity_limit=30.0, accel_limit=600.0)
+    s = ODriveSimulator(IDS, channel=channel, tick=0.002, encoder_rate=200.0,
+                        heartbeat_rate=50.0, initial_positions=[0.1, -0.2, 0.3],
+                        velocity_limit=30.0, accel_limit=600.0)
     yield s
     s.close()
 
@@ -60,7 +60,7 @@ def test_feedback_comes_back(sim, bus):
     # Fresh needs encoder frames (200 Hz); the state needs a heartbeat too (50 Hz).
     wait_until(lambda: fresh(bus) and all(s.axis_state for s in bus.states()),
                what='encoder feedback and a heartbeat of every motor')
-    pos, vel = bus.positions()
+    pos, vel = bus.positions_and_velocities()
     np.testing.assert_allclose(pos, [0.1, -0.2, 0.3], atol=1e-6)
     np.testing.assert_array_equal(vel, 0.0)
     for s in bus.states():
@@ -83,7 +83,7 @@ def test_enable_and_commands_reach_the_simulator(sim, bus):
     assert bus.set_positions(target) == 0
     wait_until(lambda: np.allclose([sim.motor(n).input_pos for n in IDS], target, atol=1e-6),
                what='setpoints at the simulator')
-    wait_until(lambda: np.allclose(bus.positions()[0], target, atol=1e-5),
+    wait_until(lambda: np.allclose(bus.positions_and_velocities()[0], target, atol=1e-5),
                what='feedback at the targets')
     assert all(s.trajectory_done for s in bus.states()) or wait_until(
         lambda: all(s.trajectory_done for s in bus.states()))
@@ -97,8 +97,8 @@ def test_motion_respects_the_velocity_limit_sent_with_set_limits(sim, bus):
     assert sim.motor(1).current_limit == pytest.approx(3.0)
     bus.set_positions([3.0, 3.0, 3.0])
     seen = []
-    wait_until(lambda: seen.append(bus.positions()[1]) or np.allclose(
-        bus.positions()[0], 3.0, atol=1e-5), what='arrival')
+    wait_until(lambda: seen.append(bus.positions_and_velocities()[1]) or np.allclose(
+        bus.positions_and_velocities()[0], 3.0, atol=1e-5), what='arrival')
     speeds = np.abs(np.array(seen))
     assert np.nanmax(speeds) <= 5.0 * (1 + 1e-5)  # float32 on the wire
     assert np.nanmax(speeds) > 0.0
@@ -285,10 +285,11 @@ def test_the_whole_stack_from_a_dict_without_ros(channel):
     with cfg.build() as stack:
         assert stack.simulator is not None and stack.load.fraction == pytest.approx(0.08505)
         wait_until(lambda: all(s.enabled for s in stack.bus.states()), what='enabled on start')
-        angles = stack.spool.check_lengths([0.080, 0.085, 0.090])
+        angles = stack.spool.angles_for_lengths([0.080, 0.085, 0.090])
         stack.bus.set_positions(angles)
-        wait_until(lambda: np.allclose(stack.spool.angles_to_lengths(stack.bus.positions()[0]),
-                                       [0.080, 0.085, 0.090], atol=1e-7))
+        wait_until(lambda: np.allclose(
+            stack.spool.angles_to_lengths(stack.bus.positions_and_velocities()[0]),
+            [0.080, 0.085, 0.090], atol=1e-7))
         sim = stack.simulator
     stack.close()  # twice is fine
     assert not any(sim.motor(n).closed_loop for n in IDS)
@@ -298,12 +299,12 @@ def test_the_whole_stack_from_a_dict_without_ros(channel):
 
 def test_heartbeats_without_positions_are_stale(channel):
     # A drive that sends heartbeats but no encoder estimates has no position: never fresh.
-    with MotorSimulator(IDS, channel=channel, encoder_rate=0.0, heartbeat_rate=50.0):
+    with ODriveSimulator(IDS, channel=channel, encoder_rate=0.0, heartbeat_rate=50.0):
         with MotorBus(IDS, interface='virtual', channel=channel,
                       feedback_timeout=TIMEOUT) as b:
             wait_until(lambda: all(b.state(n).axis_state for n in IDS), what='heartbeats')
             assert b.stale() == list(IDS)
-            assert all(math.isnan(p) for p in b.positions()[0])
+            assert all(math.isnan(p) for p in b.positions_and_velocities()[0])
 
 
 def test_close_waits_for_a_send_in_flight_and_idles_last(sim, channel):

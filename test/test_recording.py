@@ -264,6 +264,16 @@ def test_recovery_counts_what_it_copied(tmp_path):
     assert result.counts == {'/cable_lengths': 3} and result.messages == 3
 
 
+def test_recovery_counts_a_topic_without_messages_as_zero(tmp_path):
+    with BagWriter(tmp_path / 'run', 'mcap') as bag:
+        bag.add_topic('/cable_lengths', 'sensor_msgs/msg/JointState', [make_qos()])
+        bag.add_topic('/tip_pose', 'geometry_msgs/msg/PoseStamped', [make_qos()])
+        bag.write('/cable_lengths', 10**9, _joint_state(0))
+    (tmp_path / 'run' / 'metadata.yaml').unlink()
+    result = recover(tmp_path / 'run')
+    assert result.counts == {'/cable_lengths': 1, '/tip_pose': 0} and result.messages == 1
+
+
 def test_mcap_cut_inside_the_message_index_keeps_the_chunk(tmp_path):
     # The chunk is complete, its message index after it is not: struct.error, not a traceback.
     bag = BagWriter(tmp_path / 'live', 'mcap').open()

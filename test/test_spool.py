@@ -88,10 +88,10 @@ def test_check_angles_wrong_shape():
 def test_check_lengths_returns_angles_and_names_length():
     m = mapping()
     angles = np.array([0.5, 1.0, -1.0])
-    assert_allclose(m.check_lengths(m.angles_to_lengths(angles)), angles)
+    assert_allclose(m.angles_for_lengths(m.angles_to_lengths(angles)), angles)
     with pytest.raises(LimitError, match=r'cable length 0\.2 m for m1 needs the motor angle '
                                          r'-11\.5 rad'):
-        m.check_lengths([0.2, 0.09, 0.08])
+        m.angles_for_lengths([0.2, 0.09, 0.08])
 
 
 def test_rezeroed_makes_current_lengths_rest_lengths_and_keeps_the_limits():
@@ -122,7 +122,7 @@ def test_zeroing_six_times_near_the_limit_never_winds_past_it():
     with pytest.raises(LimitError, match='outside the allowed range'):
         m.check_angles([2.1, 0.0, 0.0])
     with pytest.raises(LimitError):
-        m.check_lengths([shortest[0] - 1e-4, 0.085, 0.085])
+        m.angles_for_lengths([shortest[0] - 1e-4, 0.085, 0.085])
 
 
 def test_a_zero_outside_the_limits_is_refused():
@@ -180,7 +180,7 @@ def test_refusals_show_enough_digits_and_no_float_noise():
     assert 'motor_1 is 2.0000001 rad, outside the allowed range [-2, 2] rad' in \
         str(caught.value)
     with pytest.raises(LimitError) as caught:
-        m.check_lengths([0.1 + 0.006, 0.085, 0.085])        # 0.10600000000000001
+        m.angles_for_lengths([0.1 + 0.006, 0.085, 0.085])        # 0.10600000000000001
     assert str(caught.value) == ('cable length 0.106 m for motor_1 needs the motor angle -2.1 '
                                  'rad, outside [-2, 2] rad (lengths [0.065, 0.105] m)')
     with pytest.raises(LimitError) as caught:

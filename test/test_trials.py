@@ -173,7 +173,7 @@ def test_spool_range_ends_pass_the_trial_check_and_the_actuator(lengths):
         if 'model refuses' not in str(exc):
             raise
         t = None        # the model may refuse a combination; the range check is what matters
-    assert limits.spool.check_lengths(lengths).shape == (3,)
+    assert limits.spool.angles_for_lengths(lengths).shape == (3,)
     if t is not None:
         assert_allclose(t.steps[0].lengths, lengths)
     assert limits.length_problem(lengths) is None or 'model refuses' in \
@@ -185,7 +185,7 @@ def test_spool_range_end_refusals_agree_with_the_actuator():
     just_out = [0.105 + 1e-6, 0.085, 0.085]
     problem = limits.length_problem(just_out)
     with pytest.raises(ValueError) as actuator:
-        limits.spool.check_lengths(just_out)
+        limits.spool.angles_for_lengths(just_out)
     assert problem == f'{actuator.value} (actuation.angle_min/max)'
     assert limits.angle_problem([0.0, 2.0, -2.0]) is None
     assert 'motor_2' in limits.angle_problem([0.0, 2.0 + 1e-6, 0.0])

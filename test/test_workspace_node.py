@@ -80,7 +80,7 @@ def test_the_computation_runs_in_another_process(ros, monkeypatch):
     def broken(*args, **kwargs):
         raise AssertionError('computed in the node process')
     monkeypatch.setattr('cdsm_ros.workspace_box.compute_workspace', broken)
-    monkeypatch.setattr('cdsm_ros.kinematics.workspace.solve_lengths', broken)
+    monkeypatch.setattr('cdsm_ros.kinematics.workspace.configuration_with_validity', broken)
     node, probe, client = make(ros, **{'workspace.samples': 1_500_000})
     ros.spin_until(client.service_is_ready, 10)
     future = client.call_async(Trigger.Request())

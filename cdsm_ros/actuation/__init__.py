@@ -6,7 +6,7 @@ SpoolMapping
     Motor angles <-> cable lengths, with angle limits.
 MotorBus, MotorState, BusStats
     Motors on one python-can bus: commands out, latest feedback in.
-MotorSimulator
+ODriveSimulator
     Simulated ODrive CANSimple drives on the same bus.
 ActuationConfig, ActuationStack
     The whole stack from a dict of parameters (the ``actuation:`` block); the stack opens
@@ -22,14 +22,14 @@ from cdsm_ros.actuation.config import ActuationConfig, DEFAULTS
 from cdsm_ros.actuation.errors import (ActuationError, BusLoadError, ConfigError, LimitError,
                                        MotorBusError, ProtocolError)
 from cdsm_ros.actuation.motor_bus import BusStats, MotorBus, MotorState
+from cdsm_ros.actuation.odrive_sim import ODriveSimulator
 from cdsm_ros.actuation.protocols import Feedback, get_protocol, MotorProtocol
-from cdsm_ros.actuation.sim import MotorSimulator
 from cdsm_ros.actuation.spool import SpoolMapping
 from cdsm_ros.actuation.stack import ActuationStack
 
 __all__ = [
     'ActuationConfig', 'ActuationError', 'ActuationStack', 'BusLoad', 'BusLoadError',
     'BusStats', 'ConfigError', 'DEFAULTS', 'Feedback', 'LimitError', 'MotorBus',
-    'MotorBusError', 'MotorProtocol', 'MotorSimulator', 'MotorState', 'ProtocolError',
+    'MotorBusError', 'MotorProtocol', 'ODriveSimulator', 'MotorState', 'ProtocolError',
     'SpoolMapping', 'check_bus_load', 'estimate_load', 'frame_bits', 'get_protocol',
 ]

@@ -317,7 +317,7 @@ class MotorController:
 
     def command_lengths(self, lengths) -> np.ndarray:
         """Set the target cable lengths [m], shape (n_motors,) (see :meth:`command_angles`)."""
-        return self._command(lengths, lambda spool, v: spool.check_lengths(v))
+        return self._command(lengths, lambda spool, v: spool.angles_for_lengths(v))
 
     def _command(self, values, to_angles) -> np.ndarray:
         with self._lock:
@@ -485,7 +485,7 @@ class MotorController:
             faults = self._judge(self._clock(), expect=None)
             if faults:
                 raise CommandRefused(f'cannot zero: {summary(faults)}')
-            positions, _ = self.bus.positions()
+            positions, _ = self.bus.positions_and_velocities()
             try:
                 spool = self._spool.rezeroed(positions)
             except LimitError as exc:

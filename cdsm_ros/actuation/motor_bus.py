@@ -14,7 +14,7 @@ import logging
 import math
 import threading
 import time
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Union
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 import can
 import numpy as np
@@ -274,7 +274,7 @@ class MotorBus:
         with self._lock:
             return [self._states[n] for n in self._ids]
 
-    def positions(self):
+    def positions_and_velocities(self) -> Tuple[np.ndarray, np.ndarray]:
         """Positions [rad] and velocities [rad/s] of all motors, shape (n_motors,) each."""
         states = self.states()
         return (np.array([s.position for s in states]), np.array([s.velocity for s in states]))

@@ -240,7 +240,7 @@ class SpoolMapping:
                     f'{length_max[i]:.6g}] m)')
         return ''
 
-    def check_lengths(self, lengths) -> np.ndarray:
+    def angles_for_lengths(self, lengths) -> np.ndarray:
         """Validate cable lengths and return the motor angles that produce them.
 
         Parameters

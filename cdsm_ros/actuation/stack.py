@@ -28,8 +28,8 @@ from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.controller import ControllerStatus, MotorController
 from cdsm_ros.actuation.errors import MotorBusError
 from cdsm_ros.actuation.motor_bus import MotorBus
+from cdsm_ros.actuation.odrive_sim import ODriveSimulator
 from cdsm_ros.actuation.safety import OnFault
-from cdsm_ros.actuation.sim import MotorSimulator
 from cdsm_ros.actuation.spool import SpoolMapping
 
 _log = logging.getLogger(__name__)
@@ -54,7 +54,7 @@ class ActuationStack:
     ----------
     load : BusLoad or None
         Worst-case bus load, once :meth:`open` has checked it.
-    simulator : MotorSimulator or None
+    simulator : ODriveSimulator or None
         The simulated drives (``simulate``), while open.
     bus : MotorBus or None
         The motor bus, once opened (it stays, closed, after :meth:`close`).
@@ -68,7 +68,7 @@ class ActuationStack:
         self._can_bus = bus
         self._on_change = on_change
         self.load: Optional[BusLoad] = None
-        self.simulator: Optional[MotorSimulator] = None
+        self.simulator: Optional[ODriveSimulator] = None
         self.bus: Optional[MotorBus] = None
         self.controller: Optional[MotorController] = None
 
@@ -102,7 +102,7 @@ class ActuationStack:
         self.load = config.bus_load()          # before anything opens: refuse, open nothing
         if config.simulate:
             # Started first, so the drives listen before the host sends its first command.
-            self.simulator = MotorSimulator(
+            self.simulator = ODriveSimulator(
                 config.node_ids, channel=config.channel, interface=config.interface,
                 encoder_rate=config.encoder_rate, heartbeat_rate=config.heartbeat_rate,
                 velocity_limit=config.velocity_limit or 20.0, accel_limit=config.accel_limit,

@@ -33,23 +33,13 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from cdsm_ros.kinematics.pcc import Configuration
+# The ranges of the geometry are the robot.* parameter ranges: one table, in params.
+from cdsm_ros.params.robot import CABLE_ANGLE_MAX, CABLE_OFFSET_MAX, CABLE_OFFSET_MIN
+from cdsm_ros.params.robot import PAPER_CABLE_ANGLES
 
-#: The paper's cable angles [rad]: 90, 210 and 330 degrees from the base x axis.
-PAPER_CABLE_ANGLES = (np.pi / 2, 7 * np.pi / 6, 11 * np.pi / 6)
 CABLES_PER_SECTION = 3
 #: Bends below this many ulps of the cable lengths (over d) are rounding noise.
 _NOISE_ULPS = 16
-#: Range of the cable offset d [m]. Below 0.1 mm the cable would run inside the backbone,
-#: and the bend is about (length difference) / d: at d = 0.1 mm a 1 um length error is
-#: already 0.01 rad, at d = 1e-300 m any difference is 1e298 rad (the tip curls onto the
-#: origin). No continuum manipulator has its cables 1 m from the backbone (the paper's d is
-#: 20 mm, large robots a few cm); at d = 1e308 m the solve overflows into a wrong arc length.
-CABLE_OFFSET_MIN, CABLE_OFFSET_MAX = 1e-4, 1.0
-#: Cable angles beta [rad] are in [-4 pi, 4 pi]: an angle in [0, 2 pi) or (-pi, pi] plus up
-#: to one turn of twist added by hand. Far outside it an angle is meaningless (cos(1e300) is
-#: rounding noise, the geometry a wrong one) and is a unit or typing mistake (degrees from
-#: 12.6 deg up are refused as rad).
-CABLE_ANGLE_MAX = 4 * np.pi
 #: Largest cable length [m]. The longest cable-driven continuum robots (snake arms) are a
 #: few metres to about 10 m: 100 m leaves a factor of ten and keeps every product of the
 #: solve finite (1e300 m overflows it into a false "impossible geometry").
@@ -169,7 +159,8 @@ def _check_lengths(lengths, geometry: CableGeometry) -> np.ndarray:
     return q
 
 
-def solve_lengths(lengths, geometry: CableGeometry) -> Tuple[Configuration, np.ndarray]:
+def configuration_with_validity(lengths, geometry: CableGeometry
+                                ) -> Tuple[Configuration, np.ndarray]:
     """Map cable lengths to the configuration, flagging impossible geometry instead of raising.
 
     Parameters
@@ -252,7 +243,7 @@ def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuratio
         geometry can have (a section of non-positive length, or ``kappa * d >= 1``); the
         message names the offending lengths.
     """
-    config, valid = solve_lengths(lengths, geometry)
+    config, valid = configuration_with_validity(lengths, geometry)
     if not np.all(valid):
         q = np.asarray(lengths, dtype=float)
         index = tuple(int(i) for i in np.argwhere(~valid)[0]) if q.ndim > 1 else ()

@@ -41,7 +41,7 @@ from typing import Tuple, Type, TypeVar
 
 import numpy as np
 
-from cdsm_ros.kinematics.cables import solve_lengths
+from cdsm_ros.kinematics.cables import configuration_with_validity
 from cdsm_ros.kinematics.ellipsoid import mvee, TOLERANCE
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.pcc import section_transforms
@@ -478,7 +478,7 @@ def compute_workspace(model: RobotModel, lower, upper, *, samples: int = 200_000
     total = lengths.shape[0]
     tips = []
     for begin in range(0, total, CHUNK):
-        config, valid = solve_lengths(lengths[begin:begin + CHUNK], model.geometry)
+        config, valid = configuration_with_validity(lengths[begin:begin + CHUNK], model.geometry)
         ends = section_transforms(config)[..., -1, :3, 3]
         tips.append(ends[valid])
         if progress is not None:

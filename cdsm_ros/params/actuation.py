@@ -28,7 +28,8 @@ ACTUATION = Spec('actuation', 'actuation.', [
     Param('actuation.simulate', 'bool', True,
           'run the motor simulator in this process on interface/channel', read_only=True),
     Param('actuation.enable_on_start', 'bool', True,
-          'closed loop at start (false: wait for ~/enable)', read_only=True),
+          'activate enables the drives (closed loop; false: activate leaves them idle '
+          'until ~/enable)', read_only=True),
     Param('actuation.control_rate', 'float', 100.0, 'setpoint send and state publish rate',
           'Hz', 0.1, 1000.0, read_only=True),
     Param('actuation.feedback_timeout', 'float', 0.5,

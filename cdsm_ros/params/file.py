@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from fnmatch import fnmatchcase
 from pathlib import Path
-from typing import Any, Dict, Optional, Union
+from typing import Any, Dict, Union
 
 from cdsm_ros.params.yaml import read_yaml
 
@@ -78,10 +78,3 @@ def load_params(path: Union[str, Path], node_name: str = 'cdsm') -> Dict[str, An
         raise ParamsFileError(f'params file {path} has no entry for node {node_name!r} or '
                               "'/**'")
     return flat
-
-
-def merged(defaults: Dict[str, Any], overrides: Optional[Dict[str, Any]]) -> Dict[str, Any]:
-    """Defaults updated with the names that ``overrides`` sets."""
-    out = dict(defaults)
-    out.update(overrides or {})
-    return out

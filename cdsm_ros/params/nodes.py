@@ -60,8 +60,9 @@ TRIAL_RUNNER = Spec('trial_runner', '', [
           'oldest motor_states value the first ramp may start from', 's', 0.001, 3600.0,
           read_only=True),
     Param('actuator_name', 'str', 'actuator_node',
-          "node name of the actuator, whose '<name>: can bus' /diagnostics status says "
-          'whether it accepts commands', read_only=True),
+          'node name of the actuator, whose lifecycle state (~/get_state, '
+          '~/transition_event) and /diagnostics say whether it accepts commands',
+          read_only=True),
     Param('min_subscribers', 'int', 1,
           'subscribers each command topic needs before the trial starts',
           minimum=0, maximum=100),

@@ -1,15 +1,31 @@
 """The ``robot.*`` parameters: the geometry and sampling of the forward model.
 
-Their ranges are the model's (:mod:`cdsm_ros.kinematics.cables`,
-:class:`~cdsm_ros.kinematics.model.RobotModel`): for the arrays the nodes put the range in
-the descriptor's ``additional_constraints`` and the model checks the elements.
+Their ranges are the model's: :mod:`cdsm_ros.kinematics.cables` and
+:class:`~cdsm_ros.kinematics.model.RobotModel` check them with the constants defined here
+(this package imports no other library, so the model reads the one table). For the arrays
+the nodes put the range in the descriptor's ``additional_constraints`` and the model checks
+the elements.
 """
 
 from __future__ import annotations
 
-from cdsm_ros.kinematics.cables import CABLE_ANGLE_MAX, CABLE_OFFSET_MAX, CABLE_OFFSET_MIN
-from cdsm_ros.kinematics.cables import PAPER_CABLE_ANGLES
+import math
+
 from cdsm_ros.params.spec import Param, PER_SECTION, Spec, THREE_PER_SECTION
+
+#: The paper's cable angles [rad]: 90, 210 and 330 degrees from the base x axis.
+PAPER_CABLE_ANGLES = (math.pi / 2, 7 * math.pi / 6, 11 * math.pi / 6)
+#: Range of the cable offset d [m]. Below 0.1 mm the cable would run inside the backbone,
+#: and the bend is about (length difference) / d: at d = 0.1 mm a 1 um length error is
+#: already 0.01 rad, at d = 1e-300 m any difference is 1e298 rad (the tip curls onto the
+#: origin). No continuum manipulator has its cables 1 m from the backbone (the paper's d is
+#: 20 mm, large robots a few cm); at d = 1e308 m the solve overflows into a wrong arc length.
+CABLE_OFFSET_MIN, CABLE_OFFSET_MAX = 1e-4, 1.0
+#: Cable angles beta [rad] are in [-4 pi, 4 pi]: an angle in [0, 2 pi) or (-pi, pi] plus up
+#: to one turn of twist added by hand. Far outside it an angle is meaningless (cos(1e300) is
+#: rounding noise, the geometry a wrong one) and is a unit or typing mistake (degrees from
+#: 12.6 deg up are refused as rad).
+CABLE_ANGLE_MAX = 4 * math.pi
 
 #: Largest ``robot.backbone_samples`` (poses per section). The kinematics node's cost per
 #: input is about linear in the backbone poses (building the Path message dominates):

@@ -170,7 +170,7 @@ class Recovery(NamedTuple):
     path : pathlib.Path
         The recovered bag directory.
     counts : dict of str to int
-        Messages copied per topic (topics without messages are absent).
+        Messages copied per topic, 0 for a recovered topic without messages.
     stopped : str or None
         Where and why the source file ends early (a cut record), or None.
     skipped : dict of str to str
@@ -271,8 +271,8 @@ def recover(path: Union[str, Path], output: Optional[Union[str, Path]] = None) -
         for topic, stamp, data in scan.messages:
             if topic in bag.counts:
                 bag.write(topic, stamp, data)
-    result = Recovery(output, {t: n for t, n in bag.counts.items() if n}, scan.stopped,
-                      skipped)
+    # Every recovered topic, with 0 for one that has no message (as `cdsm record` prints).
+    result = Recovery(output, dict(bag.counts), scan.stopped, skipped)
     for topic, reason in skipped.items():
         _log.warning('%s: topic %s not recovered: %s', source, topic, reason)
     if result.messages == 0:

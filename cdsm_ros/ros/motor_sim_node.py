@@ -13,7 +13,7 @@ from typing import List, Optional
 from rclpy.node import Node
 
 from cdsm_ros.actuation.config import PREFIX
-from cdsm_ros.actuation.sim import MotorSimulator
+from cdsm_ros.actuation.odrive_sim import ODriveSimulator
 from cdsm_ros.ros.node_support import actuation_parameter_docs
 from cdsm_ros.ros.parameters import declare_actuation_parameters
 from cdsm_ros.ros.runtime import run
@@ -39,7 +39,7 @@ class MotorSimNode(Node):
         try:
             p = {k[len(PREFIX):]: v
                  for k, v in declare_actuation_parameters(self, _USED).items()}
-            self.simulator = MotorSimulator(
+            self.simulator = ODriveSimulator(
                 list(p['node_ids']), interface=p['interface'], channel=p['channel'],
                 encoder_rate=p['encoder_rate'], heartbeat_rate=p['heartbeat_rate'],
                 velocity_limit=p['velocity_limit'] or 20.0, accel_limit=p['accel_limit'])

@@ -264,9 +264,9 @@ class WorkspaceNode(Node):
     def _compute_on_start(self) -> None:
         self._start_timer.cancel()
         self.destroy_timer(self._start_timer)
-        self._launch(None)
+        self._start_worker(None)
 
-    def _launch(self, future: Optional[Future]) -> None:
+    def _start_worker(self, future: Optional[Future]) -> None:
         """Complete ``future`` with the outcome of a computation: a new one, or the running one.
 
         ``None``: start a computation (if none runs) that no request waits for yet.
@@ -340,7 +340,7 @@ class WorkspaceNode(Node):
     async def _on_compute(self, request: Trigger.Request,
                           response: Trigger.Response) -> Trigger.Response:
         future = Future()
-        self._launch(future)
+        self._start_worker(future)
         outcome = await future      # the executor serves other callbacks meanwhile
         response.success = outcome.ok
         # The statistics' JSON form (WorkspaceStats.to_json), as the worker sent it.

@@ -13,7 +13,7 @@ import numpy as np
 
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.spool import SpoolMapping
-from cdsm_ros.kinematics.cables import lengths_from_configuration, solve_lengths
+from cdsm_ros.kinematics.cables import configuration_with_validity, lengths_from_configuration
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.pcc import Configuration
 
@@ -66,7 +66,7 @@ class TrialLimits:
 
     def rest_arc_lengths(self) -> np.ndarray:
         """Arc length of each section with every cable at its rest length [m], (n_sections,)."""
-        config, valid = solve_lengths(self.spool.rest_length, self.model.geometry)
+        config, valid = configuration_with_validity(self.spool.rest_length, self.model.geometry)
         if not valid:
             raise ValueError(f'the rest lengths {self.spool.rest_length.tolist()} m are '
                              'geometrically impossible for this robot')
@@ -98,7 +98,7 @@ class TrialLimits:
         """Say why cable lengths cannot be commanded, or return None when they can.
 
         The spool range is the actuator's own check
-        (:meth:`~cdsm_ros.actuation.spool.SpoolMapping.check_lengths`), so a trial that passes
+        (:meth:`~cdsm_ros.actuation.spool.SpoolMapping.angles_for_lengths`), so a trial that passes
         here is never refused by the actuator for its range; then the model must accept it.
 
         Parameters
@@ -107,7 +107,7 @@ class TrialLimits:
             Cable lengths [m].
         """
         try:
-            self.spool.check_lengths(lengths)
+            self.spool.angles_for_lengths(lengths)
         except ValueError as exc:          # LimitError
             return f'{exc} (actuation.angle_min/max)'
         return self._model_problem(np.asarray(lengths, float))

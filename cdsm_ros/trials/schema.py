@@ -441,7 +441,7 @@ class _Parser:
         if problem is not None:
             raise where.fail(field, shown, problem)
         if angles is None:
-            angles = spool.check_lengths(lengths)     # the actuator's angles (on the limits)
+            angles = spool.angles_for_lengths(lengths)     # the actuator's angles (on the limits)
         return np.asarray(angles, float), np.asarray(lengths, float)
 
 

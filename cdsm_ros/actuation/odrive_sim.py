@@ -1,6 +1,6 @@
 """Simulated ODrive CANSimple drives that answer on a CAN bus as real drives would.
 
-One :class:`MotorSimulator` plays any number of drives (node ids) on its own ``can.Bus`` on
+One :class:`ODriveSimulator` plays any number of drives (node ids) on its own ``can.Bus`` on
 the channel of the host (python-can ``virtual`` in tests; ``vcan0`` where the kernel has it).
 Its thread runs a fixed tick: it handles received commands, tracks the position setpoint
 with velocity and acceleration limits (a trapezoid profile), and sends the cyclic
@@ -32,7 +32,7 @@ _log = logging.getLogger(__name__)
 
 @dataclass
 class SimMotor:
-    """State of one simulated drive (a copy is returned by :meth:`MotorSimulator.motor`).
+    """State of one simulated drive (a copy is returned by :meth:`ODriveSimulator.motor`).
 
     Positions in rad, velocities in rad/s.
     """
@@ -61,7 +61,7 @@ class SimMotor:
         return self.axis_state == AxisState.CLOSED_LOOP_CONTROL
 
 
-class MotorSimulator:
+class ODriveSimulator:
     """Simulated ODrive CANSimple 0.6 drives.
 
     Parameters
@@ -135,7 +135,7 @@ class MotorSimulator:
         self._owns_bus = bus is None
         if bus is None:
             if not channel:
-                raise ConfigError('MotorSimulator needs a bus or a channel')
+                raise ConfigError('ODriveSimulator needs a bus or a channel')
             try:
                 bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False)
             except (can.CanError, OSError, ValueError, ImportError) as exc:
@@ -248,7 +248,7 @@ class MotorSimulator:
 
     stop = close
 
-    def __enter__(self) -> 'MotorSimulator':
+    def __enter__(self) -> 'ODriveSimulator':
         return self
 
     def __exit__(self, *exc_info) -> None:
