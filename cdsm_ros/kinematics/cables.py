@@ -28,11 +28,11 @@ Cable lengths are section-major: cables 0..2 end on section 1, 3..5 on section 2
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from cdsm_ros.kinematics.pcc import Configuration
+from cdsm_ros.kinematics.pcc import Bends, blocks, Configuration, FrameWriter
 # The ranges of the geometry are the robot.* parameter ranges: one table, in params.
 from cdsm_ros.params.robot import CABLE_ANGLE_MAX, CABLE_OFFSET_MAX, CABLE_OFFSET_MIN
 from cdsm_ros.params.robot import PAPER_CABLE_ANGLES
@@ -143,20 +143,112 @@ class CableGeometry:
         return np.repeat(np.arange(self.n_sections), CABLES_PER_SECTION)
 
 
-def _check_lengths(lengths, geometry: CableGeometry) -> np.ndarray:
+def _check_lengths(lengths, geometry: CableGeometry, values: bool = True) -> np.ndarray:
+    """Return the lengths as floats, refusing a wrong count and (if ``values``) bad values."""
     q = np.asarray(lengths, dtype=float)
     if q.ndim == 0 or q.shape[-1] != geometry.n_cables:
         raise ValueError(
             f'expected {geometry.n_cables} cable lengths ({CABLES_PER_SECTION} per section for '
             f'{geometry.n_sections} section(s)) in the last axis, got shape {q.shape}')
-    bad = ~((q > 0) & (q <= CABLE_LENGTH_MAX))          # also NaN
-    if np.any(bad):
+    if values and not _lengths_allowed(q):
+        bad = ~((q > 0) & (q <= CABLE_LENGTH_MAX))
         index = tuple(int(i) for i in np.argwhere(bad)[0])
         sample = f' (sample {index[:-1]})' if q.ndim > 1 else ''
         raise ValueError(
             f'cable length L{index[-1] + 1} = {float(q[index])!r} m{sample} is not allowed: '
             f'cable lengths must be finite and > 0 and <= {CABLE_LENGTH_MAX:g} m')
     return q
+
+
+def _lengths_allowed(q: np.ndarray) -> bool:
+    """Return True if every length is in (0, CABLE_LENGTH_MAX] (two reductions, no temporaries).
+
+    A NaN fails both comparisons.
+    """
+    return not q.size or bool(q.min() > 0 and q.max() <= CABLE_LENGTH_MAX)
+
+
+#: Below this, a^2 + b^2 loses digits to underflow: such bends are recomputed with hypot.
+_SQUARE_SAFE = 1e-150
+
+
+def _solve(lengths, geometry: CableGeometry, writer: Optional[FrameWriter] = None
+           ) -> Tuple[Configuration, np.ndarray]:
+    """Solve every section, in blocks of samples; see :func:`configuration_with_validity`.
+
+    With a ``writer``, each block's arcs go to it as soon as they are solved.
+    """
+    q = _check_lengths(lengths, geometry, values=False)    # the values: block by block below
+    n = geometry.n_sections
+    batch = q.shape[:-1]
+    flat = q.reshape(-1, geometry.n_cables)
+    count = flat.shape[0]
+    kappa, phi, arc = (np.empty(batch + (n,)) for _ in range(3))
+    rows = [x.reshape(count, n).T for x in (kappa, phi, arc)]     # (n, N) views
+    valid = np.empty(count, dtype=bool)
+    if writer is not None:
+        writer.start(batch)
+    for samples in blocks(count):
+        if not _lengths_allowed(flat[samples]):       # checked while the block is in cache
+            _check_lengths(q, geometry)                # raises, naming the first bad length
+        bends = _solve_block(flat[samples], geometry, [r[:, samples] for r in rows],
+                             valid[samples], want_bends=writer is not None)
+        if writer is not None and bends is not None:
+            writer.write(samples, bends)
+    return Configuration(kappa, phi, arc), valid.reshape(batch)
+
+
+def _solve_block(q: np.ndarray, geometry: CableGeometry, rows, valid: np.ndarray,
+                 want_bends: bool) -> Optional[Bends]:
+    """Solve a block of samples q (B, n_cables) into rows (kappa, phi, l) (n, B) and valid (B,).
+
+    Returns the block's arcs for the transforms if ``want_bends`` (cos and sin of phi as
+    a / theta and b / theta: no trigonometry), else None.
+    """
+    n, count = geometry.n_sections, q.shape[0]
+    own = q.T.reshape(n, CABLES_PER_SECTION, count)        # own[k]: section k's cables (a view)
+    # S_k = M_k^-1 q_k is (l, a, b) summed over sections 1..k; each section is the difference.
+    lab = np.matmul(geometry._solve, own)                   # (n, 3, B)
+    for k in range(n - 1, 0, -1):
+        lab[k] -= lab[k - 1]
+    length, a, b = lab[:, 0], lab[:, 1], lab[:, 2]           # (n, B), contiguous rows
+    # |a| and |b| stay far below 1e150 for lengths <= 100 m and the geometry's ranges.
+    theta = np.multiply(a, a)
+    theta += b * b
+    np.sqrt(theta, out=theta)
+    if count and theta.min() < _SQUARE_SAFE:
+        tiny = theta < _SQUARE_SAFE
+        theta[tiny] = np.hypot(a[tiny], b[tiny])
+    # Equal cables leave a bend of rounding noise (~eps * L / d) with a random phi: below
+    # that floor the section is straight (kappa = 0, phi = 0 by convention).
+    floor = np.maximum(own[:, 0], own[:, 1])
+    np.maximum(floor, own[:, 2], out=floor)
+    floor *= (_NOISE_ULPS * np.finfo(float).eps / geometry.cable_offset)[:, None]
+    straight = theta <= floor
+    any_straight = bool(straight.any())
+    if any_straight:
+        theta[straight] = 0.0
+    kappa, phi, arc = rows
+    positive = length > 0
+    with np.errstate(divide='ignore', invalid='ignore'):
+        np.divide(theta, length, out=kappa)
+    if not positive.all():
+        np.copyto(kappa, np.inf, where=~positive)
+    np.arctan2(b, a, out=phi)
+    if any_straight:
+        np.copyto(phi, 0.0, where=straight)
+    arc[...] = length
+    # A cable through section k is at most max(d_k, ..., d_N) from the backbone.
+    d_max = np.maximum.accumulate(geometry.cable_offset[::-1])[::-1]
+    ok = kappa * d_max[:, None] < 1.0
+    ok &= positive
+    valid[...] = ok[0]
+    for k in range(1, n):      # faster than a reduction over the short section axis
+        valid &= ok[k]
+    if not want_bends:
+        return None
+    scale = theta + straight        # 1 where straight: (a, b) is noise multiplying zeros
+    return Bends(theta, a / scale, b / scale, length)
 
 
 def configuration_with_validity(lengths, geometry: CableGeometry
@@ -185,43 +277,37 @@ def configuration_with_validity(lengths, geometry: CableGeometry
         For the wrong number of lengths, or lengths that are non-finite, <= 0 or above
         ``CABLE_LENGTH_MAX`` (100 m).
     """
-    q = _check_lengths(lengths, geometry)
-    n = geometry.n_sections
-    batch = q.shape[:-1]
-    kappa = np.empty(batch + (n,))
-    phi = np.empty(batch + (n,))
-    arc = np.empty(batch + (n,))
-    valid = np.ones(batch, dtype=bool)
-    remaining = q.copy()          # lengths not yet explained by the sections below
-    cos_b = np.cos(geometry.cable_angles).reshape(-1)
-    sin_b = np.sin(geometry.cable_angles).reshape(-1)
-    d_cable = geometry.cable_offset[geometry.cable_section]
-    for k in range(n):
-        own = slice(CABLES_PER_SECTION * k, CABLES_PER_SECTION * (k + 1))
-        l_ab = remaining[..., own] @ geometry._solve[k].T          # (..., 3): l, a, b
-        length, a, b = l_ab[..., 0], l_ab[..., 1], l_ab[..., 2]
-        theta = np.hypot(a, b)
-        # Equal cables leave a bend of rounding noise (~eps * L / d) with a random phi: below
-        # that floor the section is straight (kappa = 0, phi = 0 by convention).
-        floor = _NOISE_ULPS * np.finfo(float).eps * np.max(
-            np.abs(remaining[..., own]), axis=-1) / geometry.cable_offset[k]
-        straight = theta <= floor
-        theta = np.where(straight, 0.0, theta)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            kappa[..., k] = np.where(length > 0, theta / np.where(length > 0, length, 1.0),
-                                     np.inf)
-        phi[..., k] = np.where(straight, 0.0, np.arctan2(b, a))
-        arc[..., k] = length
-        d_max = np.max(geometry.cable_offset[k:])
-        valid &= (length > 0) & (kappa[..., k] * d_max < 1.0)
-        distal = slice(CABLES_PER_SECTION * (k + 1), None)
-        remaining[..., distal] -= (length[..., None]
-                                   - d_cable[distal] * (a[..., None] * cos_b[distal]
-                                                        + b[..., None] * sin_b[distal]))
-    return Configuration(kappa, phi, arc), valid
+    return _solve(lengths, geometry)
 
 
-def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuration:
+def _refuse_impossible(lengths, geometry: CableGeometry, config: Configuration,
+                       valid: np.ndarray) -> None:
+    """Raise the ValueError that names the first impossible sample, if there is one."""
+    if np.all(valid):
+        return
+    q = np.asarray(lengths, dtype=float)
+    index = tuple(int(i) for i in np.argwhere(~valid)[0]) if q.ndim > 1 else ()
+    values = [float(v) for v in q[index]]
+    where = f' (sample {index}, {int(np.sum(~valid))} of {valid.size} impossible)' \
+        if q.ndim > 1 else ''
+    kappa = config.curvature[index]
+    arc = config.arc_length[index]
+    for k in range(geometry.n_sections):
+        d_max = float(np.max(geometry.cable_offset[k:]))
+        if not arc[k] > 0:
+            reason = f'section {k + 1} would have arc length {arc[k]:.6g} m (must be > 0)'
+            break
+        if not kappa[k] * d_max < 1:
+            reason = (f'section {k + 1} would have curvature {kappa[k]:.6g} 1/m: curvature '
+                      f'* cable offset = {kappa[k] * d_max:.4g}, must be < 1 (a cable '
+                      'would cross the backbone)')
+            break
+    raise ValueError(f'cable lengths {values} m{where} are geometrically impossible: '
+                     f'{reason}')
+
+
+def configuration_from_lengths(lengths, geometry: CableGeometry,
+                               writer: Optional[FrameWriter] = None) -> Configuration:
     """Map cable lengths to the configuration (forward actuator mapping), strictly.
 
     Parameters
@@ -230,6 +316,11 @@ def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuratio
         Cable lengths [m], section-major.
     geometry : CableGeometry
         Offsets and angles of the cables.
+    writer : FrameWriter, optional
+        Also compute the transforms: the solve gives it each block of arcs, theta and the
+        cosine and sine of phi straight from the solve (see
+        :class:`~cdsm_ros.kinematics.pcc.FrameWriter`); its results are valid once this
+        returns.
 
     Returns
     -------
@@ -243,27 +334,8 @@ def configuration_from_lengths(lengths, geometry: CableGeometry) -> Configuratio
         geometry can have (a section of non-positive length, or ``kappa * d >= 1``); the
         message names the offending lengths.
     """
-    config, valid = configuration_with_validity(lengths, geometry)
-    if not np.all(valid):
-        q = np.asarray(lengths, dtype=float)
-        index = tuple(int(i) for i in np.argwhere(~valid)[0]) if q.ndim > 1 else ()
-        values = [float(v) for v in q[index]]
-        where = f' (sample {index}, {int(np.sum(~valid))} of {valid.size} impossible)' \
-            if q.ndim > 1 else ''
-        kappa = config.curvature[index]
-        arc = config.arc_length[index]
-        for k in range(geometry.n_sections):
-            d_max = float(np.max(geometry.cable_offset[k:]))
-            if not arc[k] > 0:
-                reason = f'section {k + 1} would have arc length {arc[k]:.6g} m (must be > 0)'
-                break
-            if not kappa[k] * d_max < 1:
-                reason = (f'section {k + 1} would have curvature {kappa[k]:.6g} 1/m: curvature '
-                          f'* cable offset = {kappa[k] * d_max:.4g}, must be < 1 (a cable '
-                          'would cross the backbone)')
-                break
-        raise ValueError(f'cable lengths {values} m{where} are geometrically impossible: '
-                         f'{reason}')
+    config, valid = _solve(lengths, geometry, writer)
+    _refuse_impossible(lengths, geometry, config, valid)
     return config
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from cdsm_ros.kinematics.cables import CableGeometry, configuration_from_lengths
 from cdsm_ros.kinematics.cables import geometry_from_params
-from cdsm_ros.kinematics.pcc import backbone_transforms, Configuration, section_transforms
+from cdsm_ros.kinematics.pcc import Configuration, FrameWriter
 # BACKBONE_SAMPLES_MAX (50): the largest robot.backbone_samples, the spec's maximum (the
 # measurement behind it is there).
 from cdsm_ros.params.robot import BACKBONE_SAMPLES_MAX, ROBOT
@@ -113,7 +113,10 @@ class RobotModel:
             For lengths the model refuses (see
             :func:`~cdsm_ros.kinematics.cables.configuration_from_lengths`).
         """
-        config = configuration_from_lengths(lengths, self.geometry)
-        ends = section_transforms(config)
-        path = backbone_transforms(config, self.backbone_samples) if backbone else None
+        # The transforms run block by block with the solve and take theta and cos/sin(phi)
+        # from it (no trigonometry).
+        writer = FrameWriter(self.geometry.n_sections,
+                             self.backbone_samples if backbone else None)
+        config = configuration_from_lengths(lengths, self.geometry, writer)
+        ends, path = writer.result()
         return ForwardResult(config, ends, path)

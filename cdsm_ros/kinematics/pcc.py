@@ -18,7 +18,7 @@ are exact and smooth through zero curvature (a straight section is a pure transl
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Iterator, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -52,9 +52,138 @@ class Configuration(NamedTuple):
         return int(np.shape(self.curvature)[-1])
 
 
-def _sinc(x: np.ndarray) -> np.ndarray:
-    """sin(x) / x, exact and smooth at 0 (numpy's sinc is sin(pi x) / (pi x))."""
-    return np.sinc(x / np.pi)
+#: Samples per block of the transforms (and of the cable solve): one block's temporaries, about
+#: twenty arrays of BLOCK floats, stay in a core's L2 cache, which makes each pass over them
+#: about twice as fast as over whole arrays of 1e6 samples.
+BLOCK = 16384
+#: Below this |theta| [rad], sin(theta) / theta is 1 in double precision (1 - theta^2 / 6 rounds
+#: to 1); the quotient would be 0 / 0 at 0 and lose digits for subnormal theta.
+_SINC_ONE = 1e-8
+
+
+class Bends(NamedTuple):
+    """Arc parameters laid out for the transforms: sections first, samples flattened.
+
+    Every array has shape (n_sections, n_samples) with contiguous rows, so each step of the
+    transforms is one pass over contiguous memory per section.
+
+    Attributes
+    ----------
+    theta : numpy.ndarray
+        Bend angle kappa * l [rad].
+    cos_phi, sin_phi : numpy.ndarray
+        cos and sin of the bending-plane angle phi; any finite values where theta is 0 (they
+        only multiply zeros there).
+    arc_length : numpy.ndarray
+        l [m].
+    """
+
+    theta: np.ndarray
+    cos_phi: np.ndarray
+    sin_phi: np.ndarray
+    arc_length: np.ndarray
+
+    def block(self, samples: slice) -> 'Bends':
+        """Return the bends of a slice of the samples (views)."""
+        return Bends(*(x[:, samples] for x in self))
+
+
+def blocks(count: int) -> Iterator[slice]:
+    """Yield the slices of ``range(count)`` in blocks of :data:`BLOCK` samples."""
+    for start in range(0, count, BLOCK):
+        yield slice(start, min(start + BLOCK, count))
+
+
+def bends_of(config: Configuration) -> Bends:
+    """Lay out a configuration (fields of shape (..., n_sections)) as :class:`Bends`."""
+    kappa, phi, length = np.broadcast_arrays(
+        np.asarray(config.curvature, float), np.asarray(config.bending_plane, float),
+        np.asarray(config.arc_length, float))
+    n = kappa.shape[-1]
+    kappa, phi, length = (np.ascontiguousarray(x.reshape(-1, n).T) for x in (kappa, phi, length))
+    return Bends(kappa * length, np.cos(phi), np.sin(phi), length)
+
+
+def _bend_terms(theta: np.ndarray, length: np.ndarray) -> Tuple[np.ndarray, ...]:
+    """Return sin(theta), 1 - cos(theta), sin(theta) / kappa and (1 - cos(theta)) / kappa.
+
+    All four come from one tangent of the half angle, w = tan(theta / 2) (np.tan costs a
+    fraction of np.sin plus np.cos): sin = 2 w / (1 + w^2), 1 - cos = w sin (no cancellation
+    near 0), and the lengths are l sin(theta) / theta and w times that (no division by kappa,
+    exact through kappa = 0). Shapes broadcast; every result has the shape of ``theta * length``.
+    """
+    w = np.multiply(theta, 0.5)
+    np.tan(w, out=w)
+    st = np.multiply(w, w)
+    st += 1.0
+    np.divide(w, st, out=st)
+    st *= 2.0
+    vers = np.multiply(w, st)
+    with np.errstate(divide='ignore', invalid='ignore'):     # 0 / 0 is replaced just below
+        axial = np.divide(st, theta)
+    if theta.size and not theta.min() >= _SINC_ONE:        # one reduction for bent samples
+        small = np.abs(theta) < _SINC_ONE
+        axial[small] = 1.0
+    axial *= length
+    radial = np.multiply(w, axial)
+    return st, vers, axial, radial
+
+
+def _write_arc(out: np.ndarray, c, s, terms) -> None:
+    """Write arc transforms into ``out`` of shape (4, 4, ...), zero in row 3.
+
+    ``R = Rz(phi) Ry(theta) Rz(-phi) = I + sin(theta) K + (1 - cos(theta)) K^2`` with
+    ``K = [[0, 0, c], [0, 0, s], [-c, -s, 0]]``, c = cos(phi), s = sin(phi). Row 3's zeros are
+    left as they are: a zeroed array costs nothing where it is never written.
+    """
+    st, vers, axial, radial = terms
+    cv = np.multiply(c, vers)
+    np.multiply(c, cv, out=out[0, 0])
+    np.subtract(1.0, out[0, 0], out=out[0, 0])
+    np.multiply(s, cv, out=out[0, 1])
+    np.negative(out[0, 1], out=out[0, 1])
+    out[1, 0] = out[0, 1]
+    np.multiply(s, vers, out=out[1, 1])
+    out[1, 1] *= s
+    np.subtract(1.0, out[1, 1], out=out[1, 1])
+    np.multiply(c, st, out=out[0, 2])
+    np.multiply(s, st, out=out[1, 2])
+    np.negative(out[0, 2], out=out[2, 0])
+    np.negative(out[1, 2], out=out[2, 1])
+    np.subtract(1.0, vers, out=out[2, 2])
+    np.multiply(c, radial, out=out[0, 3])
+    np.multiply(s, radial, out=out[1, 3])
+    out[2, 3] = axial
+    out[3, 3] = 1.0
+
+
+def _write_composed(out: np.ndarray, prev: np.ndarray, c, s, terms) -> None:
+    """Write ``prev @ arc`` into ``out`` of shape (4, 4, ...), zero in row 3.
+
+    ``prev`` is (3, 4, ...) or (4, 4, ...) and broadcasts. With the columns r0, r1, r2 of its
+    rotation, m = c r0 + s r1 and n = sin(theta) r2 + (1 - cos(theta)) m, the product
+    ``R (I + sin K + vers K^2)`` is ``[r0 - c n, r1 - s n, cos(theta) r2 + sin(theta) m]`` and
+    the position is ``p + radial m + axial r2``: fewer passes than a general 4x4 product, and m
+    is computed once per section, not per backbone sample.
+    """
+    st, vers, axial, radial = terms
+    r0, r1, r2, p = prev[:3, 0], prev[:3, 1], prev[:3, 2], prev[:3, 3]
+    m = np.multiply(r0, c)
+    m += r1 * s
+    n = np.multiply(r2, st)
+    n += m * vers
+    np.multiply(n, c, out=out[:3, 0])
+    np.subtract(r0, out[:3, 0], out=out[:3, 0])
+    np.multiply(n, s, out=out[:3, 1])
+    np.subtract(r1, out[:3, 1], out=out[:3, 1])
+    np.multiply(r2, np.subtract(1.0, vers), out=out[:3, 2])
+    np.multiply(m, st, out=n)
+    out[:3, 2] += n
+    np.multiply(m, radial, out=out[:3, 3])
+    np.multiply(r2, axial, out=n)
+    out[:3, 3] += n
+    out[:3, 3] += p
+    out[3, 3] = 1.0
 
 
 def arc_transform(curvature, bending_plane, arc_length) -> np.ndarray:
@@ -72,34 +201,116 @@ def arc_transform(curvature, bending_plane, arc_length) -> np.ndarray:
     Returns
     -------
     numpy.ndarray, shape (..., 4, 4)
-        SE(3) transforms; broadcast over the three inputs.
+        SE(3) transforms; broadcast over the three inputs. A view of an array laid out
+        (4, 4, ...), each entry contiguous over the transforms (not C-contiguous for more
+        than one transform).
     """
     kappa, phi, length = np.broadcast_arrays(
         np.asarray(curvature, float), np.asarray(bending_plane, float),
         np.asarray(arc_length, float))
-    theta = kappa * length
-    c, s = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    # (1 - cos(theta)) / kappa = l * (theta / 2) * sinc(theta / 2)^2 and
-    # sin(theta) / kappa = l * sinc(theta): no division by kappa anywhere.
-    radial = length * 0.5 * theta * _sinc(0.5 * theta) ** 2
-    axial = length * _sinc(theta)
-    vers = 1.0 - ct
-    out = np.zeros(kappa.shape + (4, 4))
-    out[..., 0, 0] = 1.0 - c * c * vers
-    out[..., 0, 1] = -c * s * vers
-    out[..., 0, 2] = c * st
-    out[..., 1, 0] = -c * s * vers
-    out[..., 1, 1] = 1.0 - s * s * vers
-    out[..., 1, 2] = s * st
-    out[..., 2, 0] = -c * st
-    out[..., 2, 1] = -s * st
-    out[..., 2, 2] = ct
-    out[..., 0, 3] = c * radial
-    out[..., 1, 3] = s * radial
-    out[..., 2, 3] = axial
-    out[..., 3, 3] = 1.0
-    return out
+    shape = kappa.shape
+    kappa, phi, length = (x.reshape(-1) for x in (kappa, phi, length))
+    out = np.zeros((4, 4, kappa.size))
+    _write_arc(out, np.cos(phi), np.sin(phi), _bend_terms(kappa * length, length))
+    return np.moveaxis(out, (0, 1), (-2, -1)).reshape(shape + (4, 4))
+
+
+def _write_backbone(out: np.ndarray, ends: np.ndarray, bends: Bends, samples: int) -> None:
+    """Write the poses of a block, out (4, 4, B, 1 + n * samples), base first, zero in row 3.
+
+    ``ends`` (n, 4, 4, B) are the block's section ends.
+    """
+    n, count = ends.shape[0], out.shape[2]
+    fractions = np.arange(1, samples + 1) / samples
+
+    def per_pose(x):                   # (n, B) -> (B, n, 1): broadcasts over the samples
+        return x.T[..., None]
+    terms = _bend_terms(per_pose(bends.theta) * fractions,
+                        per_pose(bends.arc_length) * fractions)
+    out[:, :, :, 0] = np.eye(4)[:, :, None]
+    # Each section's poses start from the end of the section below (the base for the first).
+    prev = np.empty((3, 4, count, n, 1))
+    prev[:, :, :, 0, 0] = np.eye(4)[:3, :, None]
+    prev[:, :, :, 1:, 0] = np.moveaxis(ends[:-1, :3], 0, -1)
+    poses = out[..., 1:].reshape(4, 4, count, n, samples)   # a view: splits the last axis
+    _write_composed(poses, prev, per_pose(bends.cos_phi), per_pose(bends.sin_phi), terms)
+
+
+class FrameWriter:
+    """Section end frames and backbone poses of many samples, written block by block.
+
+    The cable solve feeds it one block of :class:`Bends` at a time (see
+    :func:`cdsm_ros.kinematics.cables.configuration_from_lengths`), so the transforms read
+    the solve's arrays while they are still in cache.
+
+    Parameters
+    ----------
+    n_sections : int
+        Number of sections.
+    samples_per_section : int, optional
+        Backbone poses per section (>= 1, not checked here); None for no backbone.
+    """
+
+    def __init__(self, n_sections: int, samples_per_section: Optional[int] = None) -> None:
+        self._n = int(n_sections)
+        self._samples = None if samples_per_section is None else int(samples_per_section)
+        self._batch: Tuple[int, ...] = ()
+        self._ends = np.zeros((self._n, 4, 4, 0))
+        self._path: Optional[np.ndarray] = None
+
+    def start(self, batch: Tuple[int, ...]) -> None:
+        """Allocate the results for samples of shape ``batch``."""
+        count = int(np.prod(batch, dtype=np.int64))
+        self._batch = tuple(batch)
+        # Zeros: row 3's zeros are never written, and untouched zero pages cost nothing.
+        self._ends = np.zeros((self._n, 4, 4, count))
+        if self._samples is not None:
+            self._path = np.zeros((4, 4, count, 1 + self._n * self._samples))
+
+    def write(self, samples: slice, bends: Bends) -> None:
+        """Compute the frames of the samples ``samples`` (flat indices), bends of shape (n, B)."""
+        ends = self._ends[..., samples]
+        terms = _bend_terms(bends.theta, bends.arc_length)
+        _write_arc(ends[0], bends.cos_phi[0], bends.sin_phi[0], [t[0] for t in terms])
+        for k in range(1, self._n):  # a loop over sections, never over samples
+            _write_composed(ends[k], ends[k - 1], bends.cos_phi[k], bends.sin_phi[k],
+                            [t[k] for t in terms])
+        if self._path is not None and self._samples is not None:
+            _write_backbone(self._path[:, :, samples], ends, bends, self._samples)
+
+    def result(self) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """Return the section ends and the backbone (None when not asked for).
+
+        Returns
+        -------
+        section_ends : numpy.ndarray, shape (*batch, n_sections, 4, 4)
+            See :func:`section_transforms`.
+        backbone : numpy.ndarray, shape (*batch, 1 + n_sections * samples, 4, 4) or None
+            See :func:`backbone_transforms`.
+
+        Both are views of arrays laid out entry first, each entry contiguous over the samples
+        (copying them into C-contiguous (..., 4, 4) arrays would cost more than computing them).
+        """
+        ends = np.moveaxis(self._ends, (0, 1, 2), (-3, -2, -1)).reshape(
+            self._batch + (self._n, 4, 4))
+        if self._path is None:
+            return ends, None
+        path = np.moveaxis(self._path, (0, 1), (-2, -1))
+        return ends, path.reshape(self._batch + path.shape[-3:])
+
+
+def frames(bends: Bends, batch: Tuple[int, ...], samples_per_section: Optional[int] = None
+           ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """Compute the section end frames and, if asked, the backbone poses of :class:`Bends`.
+
+    ``batch`` is the sample shape of the results (``prod(batch)`` samples); the results are
+    those of :meth:`FrameWriter.result`.
+    """
+    writer = FrameWriter(bends.theta.shape[0], samples_per_section)
+    writer.start(batch)
+    for samples in blocks(bends.theta.shape[1]):
+        writer.write(samples, bends.block(samples))
+    return writer.result()
 
 
 def section_transforms(config: Configuration) -> np.ndarray:
@@ -115,12 +326,11 @@ def section_transforms(config: Configuration) -> np.ndarray:
     numpy.ndarray, shape (..., n_sections, 4, 4)
         ``out[..., k, :, :]`` is the frame at the end of section k (the last is the tip).
     """
-    local = arc_transform(config.curvature, config.bending_plane, config.arc_length)
-    out = np.empty_like(local)
-    out[..., 0, :, :] = local[..., 0, :, :]
-    for k in range(1, local.shape[-3]):  # a loop over sections, never over samples
-        out[..., k, :, :] = out[..., k - 1, :, :] @ local[..., k, :, :]
-    return out
+    return frames(bends_of(config), _batch_of(config))[0]
+
+
+def _batch_of(config: Configuration) -> Tuple[int, ...]:
+    return np.broadcast_shapes(*(np.shape(x) for x in config))[:-1]
 
 
 def tip_transform(config: Configuration) -> np.ndarray:
@@ -148,20 +358,6 @@ def backbone_transforms(config: Configuration, samples_per_section: int) -> np.n
     if int(samples_per_section) < 1 or int(samples_per_section) != samples_per_section:
         raise ValueError(
             f'samples_per_section must be an integer >= 1, got {samples_per_section!r}')
-    n = int(samples_per_section)
-    fractions = np.arange(1, n + 1) / n                       # (n,)
-    kappa = np.asarray(config.curvature, float)[..., None]   # (..., N, 1)
-    phi = np.asarray(config.bending_plane, float)[..., None]
-    length = np.asarray(config.arc_length, float)[..., None] * fractions
-    local = arc_transform(kappa, phi, length)                 # (..., N, n, 4, 4)
-    ends = section_transforms(config)                         # (..., N, 4, 4)
-    n_sections = local.shape[-4]
-    batch = local.shape[:-4]
-    out = np.empty(batch + (1 + n_sections * n, 4, 4))
-    out[..., 0, :, :] = np.eye(4)
-    for k in range(n_sections):
-        poses = local[..., k, :, :, :]
-        if k > 0:
-            poses = ends[..., k - 1, None, :, :] @ poses
-        out[..., 1 + k * n:1 + (k + 1) * n, :, :] = poses
-    return out
+    backbone = frames(bends_of(config), _batch_of(config), int(samples_per_section))[1]
+    assert backbone is not None
+    return backbone
