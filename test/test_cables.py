@@ -9,7 +9,9 @@ import pytest
 from cdsm_ros.kinematics.cables import CableGeometry, configuration_from_lengths
 from cdsm_ros.kinematics.cables import configuration_with_validity, geometry_from_params
 from cdsm_ros.kinematics.cables import lengths_from_configuration
-from cdsm_ros.kinematics.pcc import Configuration, section_transforms
+from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.pcc import backbone_transforms, BLOCK, Configuration
+from cdsm_ros.kinematics.pcc import section_transforms
 
 D = 0.020
 
@@ -219,3 +221,86 @@ def test_refused_geometry_magnitudes(args, match):
 def test_lengths_above_the_maximum_are_refused_by_the_lenient_solve_too():
     with pytest.raises(ValueError, match=r'cable length L3 = 1e\+300 m is not allowed'):
         configuration_with_validity([0.085, 0.085, 1e300], CableGeometry.paper(D))
+
+
+@given(robot_and_config())
+def test_transforms_from_the_solve_equal_those_of_its_configuration(pair):
+    # The forward model takes theta and cos/sin(phi) from the solve (a / theta, b / theta),
+    # not from the configuration it returns: the two routes must give the same frames.
+    g, config = pair
+    lengths = lengths_from_configuration(config, g)
+    model = RobotModel(g, [f'c{i}' for i in range(g.n_cables)], 5)
+    result = model.forward(lengths)
+    assert_allclose(result.section_ends, section_transforms(result.config), rtol=0, atol=1e-12)
+    assert_allclose(result.backbone, backbone_transforms(result.config, 5), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('sections', [1, 3])
+def test_solve_in_blocks_agrees_with_single_samples(sections):
+    # Batches are solved block by block (and tested block-wide where a whole block allows it);
+    # every sample must come out as if solved alone, straight and bent ones mixed (to
+    # rounding: BLAS may sum a long product in another order than a short one).
+    rng = np.random.default_rng(sections)
+    g = CableGeometry.uniform(sections, D)
+    count = BLOCK + 50
+    kappa = rng.uniform(0, 20, (count, sections))
+    kappa[rng.random(kappa.shape) < 0.3] = 0.0
+    config = Configuration(kappa, np.where(kappa > 0, rng.uniform(-3, 3, kappa.shape), 0.0),
+                           rng.uniform(0.03, 0.1, kappa.shape))
+    q = lengths_from_configuration(config, g)
+    model = RobotModel(g, [f'c{i}' for i in range(g.n_cables)], 3)
+    result = model.forward(q)
+    for i in (0, 1, 100, BLOCK - 1, BLOCK, count - 1):
+        one = model.forward(q[i])
+        for got, want in zip(result.config, one.config):
+            assert_allclose(got[i], want, rtol=1e-12, atol=1e-15)
+        assert_allclose(result.section_ends[i], one.section_ends, rtol=0, atol=1e-14)
+        assert_allclose(result.backbone[i], one.backbone, rtol=0, atol=1e-14)
+    assert np.all(result.config.curvature[kappa == 0] == 0.0)
+    assert np.all(result.config.bending_plane[kappa == 0] == 0.0)
+
+
+def test_straight_sections_above_bent_ones_come_out_exactly_straight():
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 6):
+        g = CableGeometry.uniform(n, D)
+        kappa = rng.uniform(0, 20, (300, n))
+        kappa[rng.random(kappa.shape) < 0.5] = 0.0
+        config = Configuration(kappa, np.where(kappa > 0, rng.uniform(-3, 3, kappa.shape), 0.0),
+                               rng.uniform(0.03, 0.1, kappa.shape))
+        back = configuration_from_lengths(lengths_from_configuration(config, g), g)
+        assert np.all(back.curvature[kappa == 0] == 0.0)
+        assert np.all(back.bending_plane[kappa == 0] == 0.0)
+
+
+def test_errors_in_a_later_block_name_the_first_bad_sample():
+    q = np.full((BLOCK + 10, 3), 0.09)
+    q[BLOCK + 3] = [0.25, 0.025, 0.025]
+    q[BLOCK + 5] = [0.25, 0.025, 0.025]
+    with pytest.raises(ValueError, match=rf'sample \({BLOCK + 3},\), 2 of {BLOCK + 10} '
+                                         r'impossible'):
+        configuration_from_lengths(q, CableGeometry.paper(D))
+    q[BLOCK + 7, 2] = np.nan
+    q[BLOCK + 8, 0] = -1.0
+    with pytest.raises(ValueError, match=rf'L3 = nan m \(sample \({BLOCK + 7},\)\)'):
+        RobotModel.from_params({}).forward(q)
+
+
+def test_tiny_lengths_solve_like_their_scaled_up_copy():
+    # At 1e-200 m, a^2 + b^2 underflows: the solve falls back to hypot there.
+    g = CableGeometry.paper(D)
+    q = np.array([[0.090, 0.070, 0.085], [0.080, 0.085, 0.090]])
+    big = configuration_from_lengths(q, g)
+    tiny = configuration_from_lengths(q * 1e-200, g)
+    assert_allclose(tiny.curvature, big.curvature, rtol=1e-13)
+    assert_allclose(tiny.bending_plane, big.bending_plane, rtol=1e-13)
+    assert_allclose(tiny.arc_length, big.arc_length * 1e-200, rtol=1e-13)
+
+
+def test_an_empty_batch_gives_empty_results():
+    result = RobotModel.from_params({}).forward(np.empty((0, 3)))
+    assert result.config.curvature.shape == (0, 1)
+    assert result.section_ends.shape == (0, 1, 4, 4)
+    assert result.backbone.shape == (0, 21, 4, 4)
+    config, valid = configuration_with_validity(np.empty((0, 3)), CableGeometry.paper(D))
+    assert valid.shape == (0,)

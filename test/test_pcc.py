@@ -1,11 +1,14 @@
 """Robot-independent mapping: SE(3) validity, smoothness at zero curvature, integration."""
 
+import math
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
+from cdsm_ros.kinematics import pcc
 from cdsm_ros.kinematics.pcc import arc_transform, backbone_transforms, Configuration
 from cdsm_ros.kinematics.pcc import section_transforms, tip_transform
 from cdsm_ros.kinematics.rotations import matrix_to_quaternion, quaternion_to_matrix
@@ -166,3 +169,96 @@ def test_quaternion_order_is_xyzw():
         matrix_to_quaternion(np.eye(4))
     with pytest.raises(ValueError, match=r'shape \(\.\.\., 4\)'):
         quaternion_to_matrix([0, 0, 1])
+
+
+def closed_form(kappa, phi, length):
+    """Compute the textbook arc of one sample with math: R = Rz(phi) Ry(kappa l) Rz(-phi), p.
+
+    1 - cos(theta) is written 2 sin^2(theta / 2), the same number without the cancellation
+    that makes 1 - cos useless for a tiny theta. Below theta = 1e-150 (kappa = 0, or a kappa l
+    that underflows) the section is straight to double precision: the offset kappa l^2 / 2 is
+    below 1e-150 l, and sin(theta) / kappa would lose the digits of a subnormal theta.
+    """
+    theta = kappa * length
+
+    def rz(a):
+        return np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0],
+                         [0, 0, 1]])
+
+    def ry(a):
+        return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0],
+                         [-math.sin(a), 0, math.cos(a)]])
+    t = np.eye(4)
+    t[:3, :3] = rz(phi) @ ry(theta) @ rz(-phi)
+    if abs(theta) < 1e-150:
+        t[2, 3] = length
+    else:
+        vers = 2 * math.sin(theta / 2) ** 2
+        t[:3, 3] = [math.cos(phi) * vers / kappa, math.sin(phi) * vers / kappa,
+                    math.sin(theta) / kappa]
+    return t
+
+
+curvatures = st.one_of(st.sampled_from([0.0, 1e-12, 1e-6, 1e3, 1e6, 1e8]),
+                       st.floats(1e-300, 1e8), st.floats(0, 50))
+
+
+@settings(max_examples=300)
+@given(curvatures, st.sampled_from([1.0, -1.0]), phis, st.floats(1e-3, 10.0))
+def test_arc_transform_matches_the_closed_form(kappa, sign, phi, length):
+    t = arc_transform(sign * kappa, phi, length)
+    ref = closed_form(sign * kappa, phi, length)
+    # To 1e-12 of each block's scale: 1 for the rotation, the arc length for the position.
+    assert_allclose(t[:3, :3], ref[:3, :3], rtol=0, atol=1e-12)
+    assert_allclose(t[:3, 3], ref[:3, 3], rtol=0, atol=1e-12 * length)
+    assert_allclose(t[3], [0, 0, 0, 1], rtol=0, atol=0)
+
+
+def test_arc_transform_shapes_broadcast():
+    assert arc_transform(1.0, 0.2, 0.1).shape == (4, 4)
+    batch = arc_transform(np.full((2, 3), 5.0), np.linspace(-3, 3, 3), 0.1)
+    assert batch.shape == (2, 3, 4, 4)
+    assert_allclose(batch[1, 2], arc_transform(5.0, 3.0, 0.1), rtol=0, atol=1e-15)
+
+
+def random_configs(rng, shape, sections, straight=0.3):
+    """Draw configurations with about a ``straight`` fraction of exactly straight sections."""
+    kappa = rng.uniform(0, 40, shape + (sections,))
+    kappa[rng.random(kappa.shape) < straight] = 0.0
+    return Configuration(kappa, rng.uniform(-np.pi, np.pi, kappa.shape),
+                         rng.uniform(0.01, 0.2, kappa.shape))
+
+
+@pytest.mark.parametrize('sections', [1, 2, 5])
+def test_batches_agree_with_single_samples(sections):
+    # A batch runs the elementwise products (and is cut into blocks), a single sample chains
+    # 4x4 matrices: the two must agree.
+    rng = np.random.default_rng(sections)
+    count = pcc.BLOCK + 70
+    config = random_configs(rng, (count,), sections)
+    ends = section_transforms(config)
+    path = backbone_transforms(Configuration(*(a[:200] for a in config)), 6)
+    assert ends.shape == (count, sections, 4, 4)
+    assert path.shape == (200, 1 + 6 * sections, 4, 4)
+    for i in (0, 1, 63, 64, 199, pcc.BLOCK - 1, pcc.BLOCK, count - 1):
+        one = Configuration(*(a[i] for a in config))
+        assert_allclose(ends[i], section_transforms(one), rtol=0, atol=1e-12)
+        if i < 200:
+            assert_allclose(path[i], backbone_transforms(one, 6), rtol=0, atol=1e-12)
+    assert_se3(ends)
+    assert_se3(path)
+
+
+@pytest.mark.parametrize('kappa', [0.0, 1e-12, 1e-6])
+def test_multi_section_chain_matches_products_of_closed_forms(kappa):
+    # Sections chain as the product of their arcs, for nearly straight sections too.
+    rng = np.random.default_rng(7)
+    config = random_configs(rng, (100,), 3)
+    config.curvature[:, 1] = kappa
+    ends = section_transforms(config)
+    for i in (0, 50, 99):
+        want = np.eye(4)
+        for k in range(3):
+            want = want @ closed_form(config.curvature[i, k], config.bending_plane[i, k],
+                                      config.arc_length[i, k])
+            assert_allclose(ends[i, k], want, rtol=0, atol=1e-12)

@@ -186,27 +186,38 @@ def _solve(lengths, geometry: CableGeometry, writer: Optional[FrameWriter] = Non
     kappa, phi, arc = (np.empty(batch + (n,)) for _ in range(3))
     rows = [x.reshape(count, n).T for x in (kappa, phi, arc)]     # (n, N) views
     valid = np.empty(count, dtype=bool)
+    noise = _NOISE_ULPS * np.finfo(float).eps / geometry.cable_offset
+    # A cable through section k is at most max(d_k, ..., d_N) from the backbone.
+    d_max = np.maximum.accumulate(geometry.cable_offset[::-1])[::-1]
     if writer is not None:
         writer.start(batch)
     for samples in blocks(count):
-        if not _lengths_allowed(flat[samples]):       # checked while the block is in cache
-            _check_lengths(q, geometry)                # raises, naming the first bad length
-        bends = _solve_block(flat[samples], geometry, [r[:, samples] for r in rows],
-                             valid[samples], want_bends=writer is not None)
+        block = flat[samples]               # its values checked while it is in cache:
+        longest = block.max()               # two reductions, and a NaN fails both tests
+        if not (block.min() > 0 and longest <= CABLE_LENGTH_MAX):
+            _check_lengths(q, geometry)     # raises, naming the first bad length
+        bends = _solve_block(block, longest, geometry, noise, d_max,
+                             [r[:, samples] for r in rows], valid[samples],
+                             want_bends=writer is not None)
         if writer is not None and bends is not None:
             writer.write(samples, bends)
     return Configuration(kappa, phi, arc), valid.reshape(batch)
 
 
-def _solve_block(q: np.ndarray, geometry: CableGeometry, rows, valid: np.ndarray,
-                 want_bends: bool) -> Optional[Bends]:
-    """Solve a block of samples q (B, n_cables) into rows (kappa, phi, l) (n, B) and valid (B,).
+def _solve_block(q: np.ndarray, longest: float, geometry: CableGeometry, noise: np.ndarray,
+                 d_max: np.ndarray, rows, valid: np.ndarray, want_bends: bool
+                 ) -> Optional[Bends]:
+    """Solve a block of samples into rows (kappa, phi, l) (n, B) and valid (B,).
 
-    Returns the block's arcs for the transforms if ``want_bends`` (cos and sin of phi as
-    a / theta and b / theta: no trigonometry), else None.
+    ``q`` (B, n_cables) are checked lengths, ``longest`` their maximum; ``noise`` and ``d_max``
+    (n,) the rounding floor of a bend per metre of cable and the largest cable offset through
+    each section. Returns the block's arcs
+    for the transforms if ``want_bends`` (cos and sin of phi as a / theta and b / theta: no
+    trigonometry), else None. Where a whole block is clearly bent or clearly valid, one
+    reduction stands for an elementwise test.
     """
-    n, count = geometry.n_sections, q.shape[0]
-    own = q.T.reshape(n, CABLES_PER_SECTION, count)        # own[k]: section k's cables (a view)
+    n = geometry.n_sections
+    own = q.T.reshape(n, CABLES_PER_SECTION, q.shape[0])   # own[k]: section k's cables (a view)
     # S_k = M_k^-1 q_k is (l, a, b) summed over sections 1..k; each section is the difference.
     lab = np.matmul(geometry._solve, own)                   # (n, 3, B)
     for k in range(n - 1, 0, -1):
@@ -216,39 +227,47 @@ def _solve_block(q: np.ndarray, geometry: CableGeometry, rows, valid: np.ndarray
     theta = np.multiply(a, a)
     theta += b * b
     np.sqrt(theta, out=theta)
-    if count and theta.min() < _SQUARE_SAFE:
+    lowest = theta.min()
+    if lowest < _SQUARE_SAFE:
         tiny = theta < _SQUARE_SAFE
         theta[tiny] = np.hypot(a[tiny], b[tiny])
     # Equal cables leave a bend of rounding noise (~eps * L / d) with a random phi: below
     # that floor the section is straight (kappa = 0, phi = 0 by convention).
-    floor = np.maximum(own[:, 0], own[:, 1])
-    np.maximum(floor, own[:, 2], out=floor)
-    floor *= (_NOISE_ULPS * np.finfo(float).eps / geometry.cable_offset)[:, None]
-    straight = theta <= floor
-    any_straight = bool(straight.any())
-    if any_straight:
-        theta[straight] = 0.0
+    straight = None
+    if not lowest > longest * noise.max():        # else no sample is near its floor
+        floor = np.maximum(own[:, 0], own[:, 1])
+        np.maximum(floor, own[:, 2], out=floor)
+        floor *= noise[:, None]
+        straight = theta <= floor
+        if straight.any():
+            theta[straight] = 0.0
+        else:
+            straight = None
     kappa, phi, arc = rows
-    positive = length > 0
     with np.errstate(divide='ignore', invalid='ignore'):
         np.divide(theta, length, out=kappa)
-    if not positive.all():
+    positive = None
+    if not length.min() > 0:
+        positive = length > 0
         np.copyto(kappa, np.inf, where=~positive)
     np.arctan2(b, a, out=phi)
-    if any_straight:
+    if straight is not None:
         np.copyto(phi, 0.0, where=straight)
     arc[...] = length
-    # A cable through section k is at most max(d_k, ..., d_N) from the backbone.
-    d_max = np.maximum.accumulate(geometry.cable_offset[::-1])[::-1]
-    ok = kappa * d_max[:, None] < 1.0
-    ok &= positive
-    valid[...] = ok[0]
-    for k in range(1, n):      # faster than a reduction over the short section axis
-        valid &= ok[k]
+    # kappa.T is the block's contiguous (B, n) part of the output.
+    if positive is None and np.max(kappa.T * d_max) < 1.0:
+        valid[...] = True
+    else:
+        ok = kappa * d_max[:, None] < 1.0
+        if positive is not None:
+            ok &= positive
+        valid[...] = ok[0]
+        for k in range(1, n):      # faster than a reduction over the short section axis
+            valid &= ok[k]
     if not want_bends:
         return None
-    scale = theta + straight        # 1 where straight: (a, b) is noise multiplying zeros
-    return Bends(theta, a / scale, b / scale, length)
+    scale = theta if straight is None else theta + straight   # 1 where straight: (a, b) is
+    return Bends(theta, a / scale, b / scale, length)          # noise multiplying zeros
 
 
 def configuration_with_validity(lengths, geometry: CableGeometry

@@ -59,6 +59,11 @@ BLOCK = 16384
 #: Below this |theta| [rad], sin(theta) / theta is 1 in double precision (1 - theta^2 / 6 rounds
 #: to 1); the quotient would be 0 / 0 at 0 and lose digits for subnormal theta.
 _SINC_ONE = 1e-8
+#: Below this many samples in a block, sections chain by np.matmul of whole 4x4 arcs (fewer
+#: numpy calls); from it on, by the elementwise product of _write_composed (fewer passes).
+_MATMUL_BELOW = 64
+_EYE = np.eye(4)
+_EYE.setflags(write=False)
 
 
 class Bends(NamedTuple):
@@ -212,7 +217,7 @@ def arc_transform(curvature, bending_plane, arc_length) -> np.ndarray:
     kappa, phi, length = (x.reshape(-1) for x in (kappa, phi, length))
     out = np.zeros((4, 4, kappa.size))
     _write_arc(out, np.cos(phi), np.sin(phi), _bend_terms(kappa * length, length))
-    return np.moveaxis(out, (0, 1), (-2, -1)).reshape(shape + (4, 4))
+    return out.transpose(2, 0, 1).reshape(shape + (4, 4))
 
 
 def _write_backbone(out: np.ndarray, ends: np.ndarray, bends: Bends, samples: int) -> None:
@@ -227,12 +232,21 @@ def _write_backbone(out: np.ndarray, ends: np.ndarray, bends: Bends, samples: in
         return x.T[..., None]
     terms = _bend_terms(per_pose(bends.theta) * fractions,
                         per_pose(bends.arc_length) * fractions)
-    out[:, :, :, 0] = np.eye(4)[:, :, None]
+    out[:, :, :, 0] = _EYE[:, :, None]
     # Each section's poses start from the end of the section below (the base for the first).
     prev = np.empty((3, 4, count, n, 1))
-    prev[:, :, :, 0, 0] = np.eye(4)[:3, :, None]
-    prev[:, :, :, 1:, 0] = np.moveaxis(ends[:-1, :3], 0, -1)
+    prev[:, :, :, 0, 0] = _EYE[:3, :, None]
+    prev[:, :, :, 1:, 0] = ends[:-1, :3].transpose(1, 2, 3, 0)
     poses = out[..., 1:].reshape(4, 4, count, n, samples)   # a view: splits the last axis
+    if count < _MATMUL_BELOW:
+        arcs = np.zeros(poses.shape)
+        _write_arc(arcs, per_pose(bends.cos_phi), per_pose(bends.sin_phi), terms)
+        full = np.empty((4, 4, count, n, 1))
+        full[:3] = prev
+        full[3] = _EYE[3, :, None, None, None]
+        np.matmul(full.transpose(2, 3, 4, 0, 1), arcs.transpose(2, 3, 4, 0, 1),
+                  out=poses.transpose(2, 3, 4, 0, 1))
+        return
     _write_composed(poses, prev, per_pose(bends.cos_phi), per_pose(bends.sin_phi), terms)
 
 
@@ -271,10 +285,19 @@ class FrameWriter:
         """Compute the frames of the samples ``samples`` (flat indices), bends of shape (n, B)."""
         ends = self._ends[..., samples]
         terms = _bend_terms(bends.theta, bends.arc_length)
-        _write_arc(ends[0], bends.cos_phi[0], bends.sin_phi[0], [t[0] for t in terms])
-        for k in range(1, self._n):  # a loop over sections, never over samples
-            _write_composed(ends[k], ends[k - 1], bends.cos_phi[k], bends.sin_phi[k],
-                            [t[k] for t in terms])
+        if self._n > 1 and ends.shape[-1] < _MATMUL_BELOW:
+            arcs = np.zeros((4, 4) + bends.theta.shape)
+            _write_arc(arcs, bends.cos_phi, bends.sin_phi, terms)
+            local = arcs.transpose(2, 3, 0, 1)             # (n, B, 4, 4) views
+            chained = ends.transpose(0, 3, 1, 2)
+            chained[0] = local[0]
+            for k in range(1, self._n):  # a loop over sections, never over samples
+                np.matmul(chained[k - 1], local[k], out=chained[k])
+        else:
+            _write_arc(ends[0], bends.cos_phi[0], bends.sin_phi[0], [t[0] for t in terms])
+            for k in range(1, self._n):
+                _write_composed(ends[k], ends[k - 1], bends.cos_phi[k], bends.sin_phi[k],
+                                [t[k] for t in terms])
         if self._path is not None and self._samples is not None:
             _write_backbone(self._path[:, :, samples], ends, bends, self._samples)
 
@@ -291,11 +314,11 @@ class FrameWriter:
         Both are views of arrays laid out entry first, each entry contiguous over the samples
         (copying them into C-contiguous (..., 4, 4) arrays would cost more than computing them).
         """
-        ends = np.moveaxis(self._ends, (0, 1, 2), (-3, -2, -1)).reshape(
+        ends = self._ends.transpose(3, 0, 1, 2).reshape(
             self._batch + (self._n, 4, 4))
         if self._path is None:
             return ends, None
-        path = np.moveaxis(self._path, (0, 1), (-2, -1))
+        path = self._path.transpose(2, 3, 0, 1)
         return ends, path.reshape(self._batch + path.shape[-3:])
 
 
