@@ -13,16 +13,22 @@ Its length in section k is the arc of radius ``1/kappa_k - d_j cos(beta - phi_k)
                                                          b_k = theta_k sin(phi_k)
 
 and the measured length of a cable of section j is the sum of its pieces in sections 1..j.
-The pieces are linear in ``(l_k, a_k, b_k)``, so each section is solved exactly from its
-three cables after the pieces of those cables in the sections below are subtracted
-(decoupling, proximal to distal). For the paper's angles (90, 210, 330 deg) this is the
-paper's eqs. 4-6; ``phi`` points toward the shortest cable. At zero bend ``phi`` is
-undefined and is reported as 0 (also for bends below the rounding floor of the input,
-16 ulps of the lengths over d, about 1e-14 rad for the paper's robot). Unlike eq. 6, whose
+The pieces are linear in ``(l_k, a_k, b_k)`` and a cable's ``d_j`` and ``beta`` are the same
+in every section it crosses, so the three cables of section j measure
+``q_j = M_j S_j``, with ``S_j`` the sum of ``(l_k, a_k, b_k)`` over sections 1..j and ``M_j``
+the 3x3 map of their rows ``(1, -d_j cos(beta), -d_j sin(beta))``. Each section is then
+exact and independent: ``S_j = M_j^-1 q_j`` and ``(l_j, a_j, b_j) = S_j - S_(j-1)``
+(decoupling, proximal to distal, in one matrix product per batch). For the paper's angles
+(90, 210, 330 deg) this is the paper's eqs. 4-6; ``phi`` points toward the shortest cable.
+At zero bend ``phi`` is undefined and is reported as 0 (also for bends below the rounding
+floor of the input, 16 ulps of the section's cable lengths over d, about 1e-14 rad for the
+paper's robot). Unlike eq. 6, whose
 square root of a cancelling sum loses half the digits near equal cables (an error of about
 1e-6 1/m there), this solve is accurate to rounding through zero curvature.
 
 Cable lengths are section-major: cables 0..2 end on section 1, 3..5 on section 2, ...
+Batches are solved in blocks of :data:`~cdsm_ros.kinematics.pcc.BLOCK` samples, each block's
+arrays small enough to stay in cache.
 """
 
 from __future__ import annotations
@@ -191,7 +197,7 @@ def _solve(lengths, geometry: CableGeometry, writer: Optional[FrameWriter] = Non
     d_max = np.maximum.accumulate(geometry.cable_offset[::-1])[::-1]
     if writer is not None:
         writer.start(batch)
-    for samples in blocks(count):
+    for samples in blocks(count, n):
         block = flat[samples]               # its values checked while it is in cache:
         longest = block.max()               # two reductions, and a NaN fails both tests
         if not (block.min() > 0 and longest <= CABLE_LENGTH_MAX):

@@ -12,8 +12,16 @@ the no-twist frame: carried along the arc without spinning about the backbone, w
 axis along the backbone tangent. Sections chain: section k's ``(kappa, phi, l)`` are
 expressed in the frame at the end of section k - 1.
 
-The closed forms are 0/0 at ``kappa = 0``; here they are written with ``sinc`` so that they
-are exact and smooth through zero curvature (a straight section is a pure translation by l).
+The closed forms are 0/0 at ``kappa = 0``; here they are written with ``sin(theta) / theta``
+and the half-angle tangent ``w = tan(theta / 2)`` (sin = 2 w / (1 + w^2), 1 - cos = w sin) so
+that they are exact and smooth through zero curvature (a straight section is a pure
+translation by l), with no division by kappa.
+
+Speed: every transform is computed entry by entry over contiguous arrays of samples (layout
+(4, 4, ...)), in blocks of :data:`BLOCK` samples that stay in cache, and returned as a view
+in the (..., 4, 4) shape; the transforms of many samples are therefore not C-contiguous.
+One tangent replaces a sine and a cosine, and the forward model takes cos and sin of phi
+from the cable solve (see :class:`FrameWriter`).
 """
 
 from __future__ import annotations
@@ -56,6 +64,8 @@ class Configuration(NamedTuple):
 #: twenty arrays of BLOCK floats, stay in a core's L2 cache, which makes each pass over them
 #: about twice as fast as over whole arrays of 1e6 samples.
 BLOCK = 16384
+#: The fewest samples per block, whatever the number of sections (numpy's cost per call).
+_BLOCK_MIN = 2048
 #: Below this |theta| [rad], sin(theta) / theta is 1 in double precision (1 - theta^2 / 6 rounds
 #: to 1); the quotient would be 0 / 0 at 0 and lose digits for subnormal theta.
 _SINC_ONE = 1e-8
@@ -93,10 +103,14 @@ class Bends(NamedTuple):
         return Bends(*(x[:, samples] for x in self))
 
 
-def blocks(count: int) -> Iterator[slice]:
-    """Yield the slices of ``range(count)`` in blocks of :data:`BLOCK` samples."""
-    for start in range(0, count, BLOCK):
-        yield slice(start, min(start + BLOCK, count))
+def blocks(count: int, sections: int = 1) -> Iterator[slice]:
+    """Yield the slices of ``range(count)`` in blocks of ``BLOCK / sections`` samples.
+
+    A block's arrays grow with the sections, so its samples shrink to keep them in cache.
+    """
+    size = max(BLOCK // max(int(sections), 1), _BLOCK_MIN)
+    for start in range(0, count, size):
+        yield slice(start, min(start + size, count))
 
 
 def bends_of(config: Configuration) -> Bends:
@@ -148,14 +162,14 @@ def _write_arc(out: np.ndarray, c, s, terms) -> None:
     np.multiply(s, cv, out=out[0, 1])
     np.negative(out[0, 1], out=out[0, 1])
     out[1, 0] = out[0, 1]
-    np.multiply(s, vers, out=out[1, 1])
-    out[1, 1] *= s
-    np.subtract(1.0, out[1, 1], out=out[1, 1])
+    np.subtract(1.0, vers, out=out[2, 2])
+    # 1 - s^2 vers = cos(theta) + c^2 vers = R22 + 1 - R00 (c^2 + s^2 = 1 to rounding).
+    np.subtract(out[2, 2], out[0, 0], out=out[1, 1])
+    out[1, 1] += 1.0
     np.multiply(c, st, out=out[0, 2])
     np.multiply(s, st, out=out[1, 2])
     np.negative(out[0, 2], out=out[2, 0])
     np.negative(out[1, 2], out=out[2, 1])
-    np.subtract(1.0, vers, out=out[2, 2])
     np.multiply(c, radial, out=out[0, 3])
     np.multiply(s, radial, out=out[1, 3])
     out[2, 3] = axial
@@ -331,7 +345,7 @@ def frames(bends: Bends, batch: Tuple[int, ...], samples_per_section: Optional[i
     """
     writer = FrameWriter(bends.theta.shape[0], samples_per_section)
     writer.start(batch)
-    for samples in blocks(bends.theta.shape[1]):
+    for samples in blocks(bends.theta.shape[1], bends.theta.shape[0]):
         writer.write(samples, bends.block(samples))
     return writer.result()
 
