@@ -6,6 +6,7 @@ diagnostics.
 
 from pathlib import Path
 import re
+import threading
 import uuid
 
 import can
@@ -435,14 +436,45 @@ def test_drives_without_encoder_feedback_never_give_cable_lengths(rig):
     assert not res.success and 'no encoder frame' in res.message
 
 
-def test_a_command_does_not_send_frames_itself(rig):
-    """Setpoints go out on the control timer only, so the bus load is what was budgeted."""
-    before = rig.node.bus.stats().tx_frames
+def test_a_command_goes_out_at_once_from_the_callers_thread(rig, monkeypatch):
+    """The command ticks the control loop itself: no wait for the next periodic tick."""
+    sent = []
+    real = rig.node.bus.set_positions
+
+    def spy(positions, velocity_ff=None):
+        sent.append((threading.current_thread(), np.array(positions, dtype=float)))
+        return real(positions, velocity_ff)
+    monkeypatch.setattr(rig.node.bus, 'set_positions', spy)
     rig.node._on_motor_command(Float64MultiArray(data=[0.1, 0.2, 0.3]))
-    assert rig.node.bus.stats().tx_frames == before
-    assert np.allclose(rig.node.target, [0.1, 0.2, 0.3])
-    rig.ros.spin_until(lambda: rig.node.bus.stats().tx_frames >= before + 3,
-                       what='the control timer to send the target')
+    assert sent and sent[0][0] is threading.current_thread()
+    np.testing.assert_allclose(sent[0][1], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(rig.node.target, [0.1, 0.2, 0.3])
+
+
+def test_motor_states_follow_the_measurements_not_a_timer(ros):
+    """One motor_states message per complete measurement (every motor's encoder frame)."""
+    rig = Rig(ros, **{'actuation.encoder_rate': 0.1, 'actuation.feedback_timeout': 30.0})
+    rig.ros.spin_until(lambda: rig.motors, what="the simulator's first measurement")
+    rig.ros.spin_for(0.3)
+    rig.motors.clear()
+    rig.ros.spin_for(0.5)              # no new measurement: nothing (the timer was 100 Hz)
+    assert rig.motors == []
+    injector = can.Bus(interface='virtual', channel=rig.channel, receive_own_messages=False)
+    try:
+        values = [0.25, -0.5, 0.75]
+        for node_id, value in zip((1, 2), values):
+            injector.send(odrive.encode(node_id, odrive.EncoderEstimates(value, 0.0)))
+        rig.ros.spin_for(0.3)          # motor 3 has not reported: not a measurement yet
+        assert rig.motors == []
+        injector.send(odrive.encode(3, odrive.EncoderEstimates(values[2], 0.0)))
+        rig.ros.spin_until(lambda: rig.motors, what='motor_states of the measurement')
+        rig.ros.spin_for(0.3)
+    finally:
+        injector.shutdown()
+    assert len(rig.motors) == 1
+    np.testing.assert_allclose(rig.motors[0].position, values, atol=1e-6)
+    rig.ros.spin_until(lambda: rig.cables, what='cable_lengths of the measurement')
+    assert rig.cables[-1].header.stamp == rig.motors[0].header.stamp
 
 
 @pytest.mark.parametrize('name, value, match', [

@@ -3,6 +3,7 @@
 import math
 import struct
 import threading
+import time
 import uuid
 
 import can
@@ -12,6 +13,7 @@ import pytest
 from waits import wait_until
 
 from cdsm_ros.actuation.config import ActuationConfig
+from cdsm_ros.actuation.controller import SETPOINT_BURST
 from cdsm_ros.actuation.errors import ConfigError, MotorBusError
 from cdsm_ros.actuation.motor_bus import MotorBus
 from cdsm_ros.actuation.odrive_sim import ODriveSimulator
@@ -293,6 +295,59 @@ def test_the_whole_stack_from_a_dict_without_ros(channel):
         sim = stack.simulator
     stack.close()  # twice is fine
     assert not any(sim.motor(n).closed_loop for n in IDS)
+
+
+def test_commands_keep_to_the_setpoint_budget_and_the_last_one_goes_out(channel, monkeypatch):
+    """Commands far above the control rate: at most rate x time + SETPOINT_BURST setpoints."""
+    rate = 20.0
+    cfg = ActuationConfig.from_params({'actuation.channel': channel, 'control_rate': rate})
+    with cfg.build() as stack:
+        controller = stack.controller
+        wait_until(lambda: controller.status().enabled, what='enabled on start')
+        sent = []
+        real = stack.bus.set_positions
+
+        def spy(positions, velocity_ff=None):
+            sent.append((time.monotonic(), threading.current_thread(), np.array(positions)))
+            return real(positions, velocity_ff)
+        monkeypatch.setattr(stack.bus, 'set_positions', spy)
+        start = time.monotonic()
+        for i in range(300):
+            controller.command_angles([0.001 * i, 0.0, -0.001 * i])
+        end = time.monotonic()
+        inside = [s for s in sent if start <= s[0] <= end]
+        assert len(inside) <= rate * (end - start) + SETPOINT_BURST
+        # The first went out at once, from the commanding thread; the last is never lost:
+        # the next periodic tick sends it.
+        assert inside[0][1] is threading.current_thread()
+        np.testing.assert_allclose(inside[0][2], [0.0, 0.0, 0.0])
+        wait_until(lambda: np.allclose(sent[-1][2], [0.299, 0.0, -0.299]),
+                   what='the last command sent by the control loop')
+
+
+def test_on_encoder_cycle_fires_once_per_complete_measurement(channel, raw):
+    cycles = []
+    with MotorBus(IDS, interface='virtual', channel=channel, feedback_timeout=TIMEOUT,
+                  on_encoder_cycle=cycles.append) as b:
+        def frame(node_id, position):
+            raw.send(odrive.encode(node_id, odrive.EncoderEstimates(position, 0.0)))
+
+        frame(1, 0.1)
+        frame(1, 0.2)                       # the same motor twice: still incomplete
+        frame(2, 0.3)
+        raw.send(odrive.encode(3, odrive.Heartbeat(0, AxisState.IDLE)))    # not an encoder
+        wait_until(lambda: b.stats().rx_frames == 4, what='four frames received')
+        assert cycles == [] and b.encoder_cycles == 0
+        frame(3, 0.4)
+        wait_until(lambda: len(cycles) == 1, what='one complete measurement')
+        assert b.state(1).position == pytest.approx(0.2) and b.encoder_cycles == 1
+        assert cycles[0] <= b.clock()
+        for node_id in (3, 2):
+            frame(node_id, 0.5)
+        wait_until(lambda: b.stats().rx_frames == 7, what='seven frames received')
+        assert len(cycles) == 1             # motor 1 has not reported since
+        frame(1, 0.6)
+        wait_until(lambda: len(cycles) == 2, what='the second measurement')
 
 
 # --- review findings: each test failed before its fix ----------------------------------------

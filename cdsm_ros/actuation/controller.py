@@ -14,6 +14,18 @@ at the first doubt about any drive, puts the whole robot in its safe state:
 
 Robot states: ``disabled`` (drives idle, commands refused), ``enabled`` (closed loop,
 commands accepted), ``safe`` (the latched safe state, with its reason).
+
+A new target does not wait for the next tick: the command itself ticks at once (judge, then
+send, in the caller's thread) when the setpoint budget allows, and the periodic ticks follow
+a period after it. The budget is a token bucket: at most ``rate`` setpoints per second per
+motor on average (what the bus-load check counts), in bursts of at most
+:data:`SETPOINT_BURST`. A periodic tick always judges the drives; it sends a target no
+command has sent yet, and repeats one already sent only while the budget is (nearly) full,
+that is while commands come slower than the control rate: a repeat never takes the setpoint
+of the next command. So commands at or below the control rate each reach the drives without
+the wait for a tick, and none is replaced by the next before it went out even when their
+arrivals bunch after a delay; faster ones are thinned to the control rate (the target then
+waits for the next tick, and a newer command replaces it).
 """
 
 from __future__ import annotations
@@ -40,6 +52,10 @@ _log = logging.getLogger(__name__)
 PERIOD_WINDOW = 1000
 #: Control periods kept for :meth:`MotorController.recent_periods` (60 s at 100 Hz).
 PERIOD_HISTORY = 6000
+#: Setpoints that may go out back to back (the token bucket's depth; the average stays at
+#: the control rate): commands at the control rate that bunch after a delay of up to three
+#: periods are all sent.
+SETPOINT_BURST = 4
 
 
 class RobotState(str, enum.Enum):
@@ -114,6 +130,7 @@ class MotorController:
         if not rate > 0:
             raise ValueError(f'control rate must be > 0 Hz, got {rate}')
         self.bus = bus
+        self.rate = float(rate)
         self.period = 1.0 / float(rate)
         self.on_fault = OnFault(on_fault)
         self.velocity_limit = float(velocity_limit)
@@ -129,10 +146,16 @@ class MotorController:
         self._confirmed = False
         self._faults: Tuple[DriveFault, ...] = ()
         self._target: Optional[np.ndarray] = None
+        self._unsent = False                    # the target has not gone out yet
         self._grace_until = 0.0
         self._last_send_ok = self._clock()
         self._ticks = 0
         self._periods: Deque[float] = deque(maxlen=PERIOD_HISTORY)
+        self._last_tick: Optional[float] = None
+        self._due = self._clock()               # the next periodic tick
+        self._tokens = float(SETPOINT_BURST)    # setpoints that may go out now
+        self._token_time = self._clock()
+        self._wake = threading.Event()          # the schedule moved (a command ticked)
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
 
@@ -181,55 +204,90 @@ class MotorController:
     def close(self, timeout: float = 1.0) -> None:
         """Stop the control thread (the bus's own close makes the drives idle)."""
         self._stop.set()
+        self._wake.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout)
 
     def _run(self) -> None:
-        last = None
-        next_tick = self._clock()
-        while not self._stop.wait(max(0.0, next_tick - self._clock())):
+        with self._lock:
+            self._due = self._clock()
+        while not self._stop.is_set():
+            with self._lock:
+                due = self._due
+            self._wake.clear()
+            wait = due - self._clock()
+            if wait > 0 and self._wake.wait(wait):
+                continue                # a command ticked: the next tick is due later
             now = self._clock()
             try:
-                self.tick(now)
+                self._tick(now, periodic=True)
             except Exception:  # noqa: B902 - the loop must outlive any bug in one tick
                 _log.exception('control tick failed')
-            if last is not None:
-                with self._lock:
-                    self._periods.append(now - last)
-            last = now
-            next_tick += self.period
-            if next_tick < now:       # fell behind: no burst of late ticks
-                next_tick = now + self.period
 
     def tick(self, now: Optional[float] = None) -> None:
         """One control step: judge the drives, then send the target or make the robot safe."""
-        now = self._clock() if now is None else now
-        changed = None
+        self._tick(self._clock() if now is None else now, periodic=False)
+
+    def _tick(self, now: float, periodic: bool) -> None:
         with self._lock:
-            self._ticks += 1
-            faults = self._judge(now)
-            self._faults = tuple(faults)
-            if self.bus.closed:
-                return
-            if self._state is RobotState.ENABLED:
-                silent = now - self._last_send_ok
-                if faults:
-                    changed = self._go_safe(summary(faults), faults)
-                elif silent > self.bus.feedback_timeout:
-                    changed = self._go_safe(
-                        f'CAN sends failing for {silent:.3g} s (timeout '
-                        f'{self.bus.feedback_timeout:g} s)', [])
-                elif self._target is not None:
+            if periodic and now < self._due:
+                return                  # a command ticked meanwhile
+            changed = self._step(now, command=False)
+            if periodic:
+                self._due += self.period
+                if self._due < now:     # fell behind: no burst of late ticks
+                    self._due = now + self.period
+        self._notify(changed)
+
+    def _refill(self, now: float) -> float:
+        """Return the setpoints the budget allows at ``now`` (call with the lock held)."""
+        self._tokens = min(float(SETPOINT_BURST),
+                           self._tokens + (now - self._token_time) * self.rate)
+        self._token_time = now
+        return self._tokens
+
+    def _step(self, now: float, command: bool) -> Optional[ControllerStatus]:
+        """Judge the drives, then send the target or make the robot safe (lock held).
+
+        ``command``: a new target's own tick (the caller checked the budget).
+        """
+        if self._last_tick is not None:
+            self._periods.append(now - self._last_tick)
+        self._last_tick = now
+        self._ticks += 1
+        faults = self._judge(now)
+        self._faults = tuple(faults)
+        if self.bus.closed:
+            return None
+        changed = None
+        if self._state is RobotState.ENABLED:
+            silent = now - self._last_send_ok
+            if faults:
+                changed = self._go_safe(summary(faults), faults)
+            elif silent > self.bus.feedback_timeout:
+                changed = self._go_safe(
+                    f'CAN sends failing for {silent:.3g} s (timeout '
+                    f'{self.bus.feedback_timeout:g} s)', [])
+            elif self._target is not None:
+                # A target not sent yet goes now (a periodic tick, a period after the last
+                # tick, always has the budget); one already sent is repeated only while the
+                # budget is nearly full, so a repeat never takes the next command's setpoint.
+                tokens = self._refill(now)
+                if command or self._unsent or tokens >= SETPOINT_BURST - 0.5:
+                    self._tokens = max(0.0, tokens - 1.0)
+                    self._unsent = False
                     self._send(lambda: self.bus.set_positions(self._target), now)
                 else:
-                    self._last_send_ok = now
+                    self._last_send_ok = now    # the drives hold the target they have
             else:
-                # Disabled or safe: a drive in closed loop that should be idle is told again.
-                armed = [f.node_id for f in faults if f.kind is FaultKind.WRONG_STATE]
-                if armed:
-                    self.bus.disable(armed)
-                    self._grace_until = now + self.bus.heartbeat_timeout
-        self._notify(changed)
+                self._last_send_ok = now
+        else:
+            # Disabled or safe: a drive in closed loop that should be idle is told again.
+            armed = [f.node_id for f in faults if f.kind is FaultKind.WRONG_STATE]
+            if armed:
+                self.bus.disable(armed)
+                self._grace_until = now + self.bus.heartbeat_timeout
+        return changed
 
     def _expected(self, now: float) -> Optional[bool]:
         if now < self._grace_until:
@@ -320,6 +378,7 @@ class MotorController:
         return self._command(lengths, lambda spool, v: spool.angles_for_lengths(v))
 
     def _command(self, values, to_angles) -> np.ndarray:
+        changed = None
         with self._lock:
             refusal = self._refusal()
             if refusal:
@@ -328,8 +387,16 @@ class MotorController:
             if arr.shape != (self._spool.n_motors,):
                 raise LimitError(f'expected {self._spool.n_motors} values, got {arr.size}')
             target = np.array(to_angles(self._spool, arr), dtype=float)
-            self._target = target
-            return target.copy()
+            self._target, self._unsent = target, True
+            # Out now, through a whole tick (the drives judged first), if the budget allows;
+            # else the next periodic tick sends it (unless a newer command replaces it).
+            now = self._clock()
+            if not self.bus.closed and self._refill(now) >= 1.0:
+                changed = self._step(now, command=True)
+                self._due = now + self.period
+                self._wake.set()
+        self._notify(changed)
+        return target.copy()
 
     def _wait_reports(self, since: float, what: Callable[[], bool]) -> bool:
         """Wait until every drive sent a heartbeat after ``since`` and ``what()`` holds."""

@@ -5,6 +5,10 @@ through a :class:`~cdsm_ros.actuation.protocols.MotorProtocol` and keeps, under 
 latest :class:`MotorState` of every configured node id. Nothing here blocks without a timeout:
 sends use ``send_timeout`` and failures are counted, not raised, because the caller's control
 loop must go on (a motor that stops answering shows up as stale).
+
+A complete measurement (every motor has sent an encoder frame since the last one) can be
+acted on as it arrives: ``on_encoder_cycle`` is called from the receive thread at once, so a
+reader need not poll the states at a rate of its own (and miss or repeat measurements).
 """
 
 from __future__ import annotations
@@ -180,6 +184,11 @@ class MotorBus:
         Extra keyword arguments for ``can.Bus`` (e.g. ``receive_own_messages=False``).
     clock : callable
         Monotonic clock [s] (tests can inject one).
+    on_encoder_cycle : callable, optional
+        Called as ``on_encoder_cycle(now)`` (``now``: this bus's clock [s]) from the receive
+        thread, right after the frame that completes a measurement: every motor has sent an
+        encoder frame since the previous call. It must be quick and must not block (frames
+        wait behind it); an exception is logged and the frames go on.
 
     Raises
     ------
@@ -196,7 +205,8 @@ class MotorBus:
                  feedback_timeout: float = 0.5, heartbeat_timeout: Optional[float] = None,
                  send_timeout: float = 0.01,
                  receive_timeout: float = 0.05, bus_kwargs: Optional[dict] = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic,
+                 on_encoder_cycle: Optional[Callable[[float], None]] = None):
         ids = [int(n) for n in node_ids]
         if not ids or len(set(ids)) != len(ids):
             raise ConfigError(f'node ids must be a non-empty list of distinct ids, got {ids}')
@@ -217,6 +227,10 @@ class MotorBus:
         self.clock = clock
         self._lock = threading.Lock()
         self._states: Dict[int, MotorState] = {n: MotorState(n) for n in ids}
+        # Motors with an encoder frame since the last complete measurement (receive thread).
+        self._on_cycle = on_encoder_cycle
+        self._cycle: set = set()
+        self._cycles = 0
         self._counts = dict.fromkeys(('rx_frames', 'tx_frames', 'send_failures',
                                       'unknown_frames', 'bad_frames', 'receive_errors'), 0)
         self._closed = False
@@ -298,6 +312,11 @@ class MotorBus:
         """Counters since the bus was opened."""
         with self._lock:
             return BusStats(**self._counts)
+
+    @property
+    def encoder_cycles(self) -> int:
+        """Complete measurements received so far (every motor sent an encoder frame)."""
+        return self._cycles
 
     # --- commands --------------------------------------------------------------------------
 
@@ -472,6 +491,14 @@ class MotorBus:
         if new.axis_error and new.axis_error != old.axis_error:
             _log.warning('motor node %d reports axis error 0x%X (%s)', fb.node_id,
                          new.axis_error, self.protocol.describe_error(new.axis_error))
+        if 'position_stamp' in changes:
+            cycle = self._cycle
+            cycle.add(fb.node_id)
+            if len(cycle) == len(self._ids):
+                cycle.clear()
+                self._cycles += 1
+                if self._on_cycle is not None:
+                    self._on_cycle(now)
 
     def _on_receive_error(self, exc: Exception) -> None:
         with self._lock:

@@ -49,6 +49,9 @@ class ActuationStack:
         Use this bus for the motors instead of opening ``interface``/``channel``.
     on_change : callable, optional
         Passed to :class:`~cdsm_ros.actuation.controller.MotorController`.
+    on_encoder_cycle : callable, optional
+        Passed to :class:`~cdsm_ros.actuation.motor_bus.MotorBus`: called from the receive
+        thread on every complete measurement.
 
     Attributes
     ----------
@@ -63,10 +66,12 @@ class ActuationStack:
     """
 
     def __init__(self, config: ActuationConfig, bus: Optional[can.BusABC] = None,
-                 on_change: Optional[Callable[[ControllerStatus], None]] = None):
+                 on_change: Optional[Callable[[ControllerStatus], None]] = None,
+                 on_encoder_cycle: Optional[Callable[[float], None]] = None):
         self.config = config
         self._can_bus = bus
         self._on_change = on_change
+        self._on_encoder_cycle = on_encoder_cycle
         self.load: Optional[BusLoad] = None
         self.simulator: Optional[ODriveSimulator] = None
         self.bus: Optional[MotorBus] = None
@@ -115,7 +120,8 @@ class ActuationStack:
                 bitrate=config.bitrate if config.interface != 'virtual' else None,
                 protocol=config.protocol, feedback_timeout=config.feedback_timeout,
                 heartbeat_timeout=config.heartbeat_timeout,
-                send_timeout=config.send_timeout, bus_kwargs=kwargs)
+                send_timeout=config.send_timeout, bus_kwargs=kwargs,
+                on_encoder_cycle=self._on_encoder_cycle)
         except Exception:
             if self.simulator is not None:
                 self.simulator.close()

@@ -9,9 +9,14 @@ cable_length_commands : std_msgs/Float64MultiArray (sub)
 motor_states : sensor_msgs/JointState (pub, while active)
     Measured position [rad] and velocity [rad/s] of every motor whose encoder feedback is
     fresh (a stale motor is left out of the message, never reported with an old value).
+    Published as each measurement completes (every motor has sent an encoder frame since
+    the last message: once per ``actuation.encoder_rate`` period), from the CAN receive
+    thread, so no measurement waits for a timer or is skipped by it; while measurements do
+    not complete (a silent drive), at ``actuation.control_rate`` with the fresh motors.
 cable_lengths : sensor_msgs/JointState (pub, while active)
     Measured cable lengths [m] and rates [m/s], names ``robot.cable_names``; published only
-    while every drive is fresh (heartbeat and encoder) and none reports an error.
+    while every drive is fresh (heartbeat and encoder) and none reports an error, with the
+    stamp of the ``motor_states`` message of the same measurement.
 /diagnostics : diagnostic_msgs/DiagnosticArray (pub, in every lifecycle state)
     The lifecycle state, and once configured per motor, the robot's safety state and the
     CAN bus (published at once on a change); see :mod:`cdsm_ros.actuator_status`.
@@ -176,6 +181,10 @@ class ActuatorNode(LifecycleNode):
         self.accepted_commands = 0
         self.last_refusal = ''
         self._was_unhealthy = False
+        # motor_states/cable_lengths are published from two threads: the CAN receive thread
+        # (each complete measurement) and the state timer (while none completes).
+        self._publish_lock = threading.Lock()
+        self._last_measurement = -float('inf')      # bus clock of the last one published
         # Set by the control thread on a change of the robot state; the state timer (in the
         # executor) then publishes /diagnostics at once.
         self._state_changed = threading.Event()
@@ -304,7 +313,8 @@ class ActuatorNode(LifecycleNode):
         stack = None
         try:
             config = self._current_config()
-            stack = ActuationStack(config, on_change=self._on_robot_state)
+            stack = ActuationStack(config, on_change=self._on_robot_state,
+                                   on_encoder_cycle=self._on_measurement)
             stack.open()
         except Exception as exc:  # noqa: B902 - any reason fails the transition, named
             if stack is not None:
@@ -421,10 +431,19 @@ class ActuatorNode(LifecycleNode):
 
     # --- timers ----------------------------------------------------------------------------
 
+    def _on_measurement(self, now: float) -> None:
+        # The CAN receive thread, right after the frame that completed a measurement.
+        if self._active:
+            self._last_measurement = now
+            self._publish_states()
+
     def _on_state_timer(self) -> None:
         if not self._open:
             return
-        if self._active:
+        # Measurements overdue (two encoder periods): a drive is silent, so the fresh ones
+        # are published at the control rate (and no cable lengths: see _publish_states).
+        if self._active and (self.bus.clock() - self._last_measurement
+                             > 2.0 / self.config.encoder_rate):
             self._publish_states()
         if self._state_changed.is_set():
             self._state_changed.clear()
@@ -436,35 +455,46 @@ class ActuatorNode(LifecycleNode):
         return states, now, self.controller.doubts(states, now)
 
     def _publish_states(self) -> None:
+        with self._publish_lock:
+            self._publish_snapshot()
+
+    def _publish_snapshot(self) -> None:
         states, now, faults = self._snapshot()
-        fresh = [i for i, s in enumerate(states)
-                 if not s.is_stale(self.bus.feedback_timeout, now)]
         stamp = self.get_clock().now().to_msg()
-        if fresh:
+        # The same snapshot for both: cable lengths come from states judged healthy. They go
+        # first: the kinematics node (the tip pose) waits for them.
+        doubts = [f for f in faults if f.kind in _NO_MEASUREMENT]
+        if not doubts:
+            if self._was_unhealthy:
+                self._was_unhealthy = False
+                self.get_logger().info('all motors fresh and without errors: cable lengths '
+                                       'resumed')
+            spool = self.controller.spool
+            positions = [s.position for s in states]
+            velocities = [s.velocity for s in states]
             msg = JointState()
             msg.header.stamp = stamp
-            msg.name = [self.motor_names[i] for i in fresh]
-            msg.position = [float(states[i].position) for i in fresh]
-            msg.velocity = [float(states[i].velocity) for i in fresh]
-            self._motor_pub.publish(msg)
-        # The same snapshot as motor_states: cable lengths come from states judged healthy.
-        doubts = [f for f in faults if f.kind in _NO_MEASUREMENT]
-        if doubts:
+            msg.name = self.cable_names
+            msg.position = spool.angles_to_lengths(positions).tolist()
+            msg.velocity = spool.velocities_to_length_rates(velocities).tolist()
+            self._cable_pub.publish(msg)
+            fresh = range(len(states))
+        else:
             if not self._was_unhealthy:
                 self.get_logger().warning('no cable lengths published: '
                                           + '; '.join(str(f) for f in doubts))
             self._was_unhealthy = True
-            return
-        if self._was_unhealthy:
-            self._was_unhealthy = False
-            self.get_logger().info('all motors fresh and without errors: cable lengths resumed')
-        spool = self.controller.spool
-        msg = JointState()
-        msg.header.stamp = stamp
-        msg.name = list(self.cable_names)
-        msg.position = spool.angles_to_lengths([s.position for s in states]).tolist()
-        msg.velocity = spool.velocities_to_length_rates([s.velocity for s in states]).tolist()
-        self._cable_pub.publish(msg)
+            timeout = self.bus.feedback_timeout
+            fresh = [i for i, s in enumerate(states) if not s.is_stale(timeout, now)]
+            positions = [states[i].position for i in fresh]
+            velocities = [states[i].velocity for i in fresh]
+        if fresh:
+            msg = JointState()
+            msg.header.stamp = stamp
+            msg.name = [self.motor_names[i] for i in fresh] if doubts else self.motor_names
+            msg.position = positions
+            msg.velocity = velocities
+            self._motor_pub.publish(msg)
 
     def statuses(self) -> List[Status]:
         """Return the statuses of the next ``/diagnostics`` message, typed, in order.
