@@ -163,3 +163,72 @@ def test_millimetres_as_metres_warn_and_still_publish(setup):
     probe.send([0.09, 0.07, 0.085])
     probe.wait(2)
     assert node.unit_warnings == 1
+
+
+def stamps(messages):
+    return [(m.header.stamp.sec, m.header.stamp.nanosec) for m in messages]
+
+
+def test_an_unchanged_input_is_restamped_not_recomputed(setup):
+    # At rest the actuator sends the same lengths at 100 Hz: each still gets its messages,
+    # stamped with its own stamp, from the one result computed for the first.
+    node, probe = setup
+    lengths = [0.090, 0.070, 0.085]
+    probe.send(lengths, stamp=Time(sec=7, nanosec=1))
+    probe.wait()
+    first = node.last_outputs
+    probe.send(lengths, stamp=Time(sec=7, nanosec=2))
+    probe.wait(2)
+    assert node.last_outputs is first                       # the same result, not a new one
+    for topic in ('tip_pose', 'backbone', 'configuration'):
+        assert stamps(probe.got[topic]) == [(7, 1), (7, 2)], topic
+    assert all(stamps(path.poses) == [(7, 2)] * 21 for path in probe.got['backbone'][1:])
+    tips = [pose_matrix(m.pose) for m in probe.got['tip_pose']]
+    assert_allclose(tips[1], tips[0], atol=0)
+    probe.send([0.090, 0.070, 0.0851], stamp=Time(sec=7, nanosec=3))     # a change
+    probe.wait(3)
+    assert node.last_outputs is not first
+    expected = RobotModel.from_params({}).forward([0.090, 0.070, 0.0851])
+    assert_allclose(pose_matrix(probe.got['tip_pose'][2].pose), expected.tip, atol=1e-12)
+
+
+def test_a_parameter_change_recomputes_the_same_input(setup):
+    node, probe = setup
+    lengths = [0.090, 0.070, 0.085]
+    probe.send(lengths)
+    probe.wait()
+    first = node.last_outputs
+    ok = node.set_parameters([Parameter('robot.cable_offset', value=[0.025])])[0]
+    assert ok.successful, ok.reason
+    probe.send(lengths)
+    probe.wait(2)
+    assert node.last_outputs is not first and node.last_outputs.model is node.model
+    expected = RobotModel.from_params({'robot.cable_offset': [0.025]}).forward(lengths)
+    assert_allclose(pose_matrix(probe.got['tip_pose'][1].pose), expected.tip, atol=1e-12)
+    ok = node.set_parameters([Parameter('frame_prefix', value='arm1/')])[0]
+    assert ok.successful, ok.reason
+    probe.send(lengths)
+    probe.wait(3)
+    assert probe.got['tip_pose'][2].header.frame_id == 'arm1/cdsm_base'
+
+
+def test_only_subscribed_outputs_are_built(ros):
+    node = ros.add(KinematicsNode(context=ros.context))
+    probe = ros.node('tip_only')
+    pub = probe.create_publisher(JointState, 'cable_lengths', 10)
+    tips = []
+    probe.create_subscription(PoseStamped, 'tip_pose', tips.append, 10)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, 'kinematics_node subscription')
+    ros.spin_until(lambda: node.count_subscribers('tip_pose') > 0, 10, 'the tip subscriber')
+    pub.publish(JointState(name=NAMES, position=[0.09, 0.07, 0.085]))
+    ros.spin_until(lambda: tips, 10, 'a tip_pose')
+    out = node.last_outputs
+    assert out.tip is not None
+    if node.count_subscribers('backbone') == 0:     # no other test run in this ROS domain
+        assert out.path is None and out.markers is None
+    paths = []
+    probe.create_subscription(Path, 'backbone', paths.append, 10)
+    ros.spin_until(lambda: node.count_subscribers('backbone') > 0, 10, 'the path subscriber')
+    pub.publish(JointState(name=NAMES, position=[0.09, 0.07, 0.085]))
+    ros.spin_until(lambda: paths, 10, 'a backbone')
+    assert node.last_outputs is out and out.path is not None and len(out.path.poses) == 21

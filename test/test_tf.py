@@ -317,3 +317,25 @@ def test_without_tf2_msgs_the_node_warns_once_and_runs(ros, monkeypatch, capfd):
     err = capfd.readouterr().err
     warnings = [line for line in err.splitlines() if 'tf2_msgs cannot be imported' in line]
     assert len(warnings) == 1 and 'WARN' in warnings[0], err
+
+
+@needs_tf2_msgs
+def test_an_unchanged_input_restamps_every_transform(ros):
+    # The transforms of a repeated input are the ones built for the first, restamped: each
+    # carries the stamp of its own input.
+    node = ros.add(KinematicsNode(context=ros.context, parameter_overrides=overrides(TWO)))
+    probe = TfProbe(ros, static=False, strict=False)
+    lengths, names = [0.08, 0.085, 0.09, 0.16, 0.17, 0.165], TWO['robot.cable_names']
+    first, second = probe.stamp, Time(sec=probe.stamp.sec + 1, nanosec=5)
+    probe.send(lengths, names, stamp=first)
+    ros.spin_until(lambda: any(m.transforms[0].header.stamp == first for m in probe.tf), 10,
+                   'the first /tf')
+    out = node.last_outputs
+    probe.send(lengths, names, stamp=second)
+    ros.spin_until(lambda: any(m.transforms[0].header.stamp == second for m in probe.tf), 10,
+                   'the second /tf')
+    assert node.last_outputs is out
+    mine = [m for m in probe.tf if m.transforms[0].header.stamp in (first, second)]
+    assert [[t.header.stamp for t in m.transforms] for m in mine] == [[first] * 2, [second] * 2]
+    assert [[t.header.frame_id for t in m.transforms] for m in mine] == \
+        [['cdsm_base', 'section_1']] * 2

@@ -14,6 +14,13 @@ can have (relative to its cable offset d and bend angles, see
 computed where the geometry is valid, with a warning that names the likely unit mistake, at
 most once per ``WARN_PERIOD`` per distinct cause.
 
+At rest the actuator sends the same measured lengths at its control rate: an input
+bit-identical to the previous accepted one (same model and frames) is not computed again,
+its outputs are only restamped (:attr:`KinematicsNode.last_outputs` stays the same object),
+so every subscriber still gets one message per input with the input's stamp. Each output is
+built and published only while its topic has a subscriber (a volatile subscriber never gets
+messages from before it matched, so this changes nothing it can see).
+
 Changing the geometry at run time (``robot.*``, ``base_frame``, ``tip_frame``,
 ``frame_prefix``): a set of several parameters at once (SetParametersAtomically) is applied
 whole or refused whole. One parameter at a time, as ``ros2 param load`` and ``ros2 param
@@ -27,12 +34,15 @@ order. A value invalid on its own is refused with the reason. ``publish_tf`` is 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import time
 from typing import Dict, List, Optional
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Path
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -41,14 +51,14 @@ from visualization_msgs.msg import MarkerArray
 
 from cdsm_ros import topics
 from cdsm_ros.kinematics.cables import CABLES_PER_SECTION, PAPER_CABLE_ANGLES
-from cdsm_ros.kinematics.length_scale import check_length_scale
-from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.length_scale import check_length_scale, UnitMistake
+from cdsm_ros.kinematics.model import ForwardResult, RobotModel
 from cdsm_ros.params import FRAMES
 from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_msg
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
 from cdsm_ros.ros.node_support import robot_parameter_docs, spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_robot_parameters, declare_spec
-from cdsm_ros.ros.runtime import run
+from cdsm_ros.ros.runtime import node_executor, run
 from cdsm_ros.ros.tf import frame_problem, FrameNames, frames_problem, load_tf_message
 from cdsm_ros.ros.tf import NO_TF_HINT, section_tf, static_tf, TfBroadcaster
 
@@ -59,8 +69,34 @@ PENDING_PERIOD = 10.0   # s between reminders that a staged parameter set is pen
 FRAME_PARAMETERS = ('base_frame', 'tip_frame', 'frame_prefix')
 
 
+@dataclass(eq=False)
+class Outputs:
+    """The model's result for one input and its messages, built when first published.
+
+    ``header`` (frame ``base_frame``) is the header object of ``tip``, ``path`` (and of its
+    every pose), ``config`` and ``markers``: setting its stamp restamps them all. Each of
+    ``tf`` has a header of its own (its parent frame).
+    """
+
+    key: bytes                      # the input lengths' bytes
+    model: RobotModel               # the model and frames it was computed with
+    frames: FrameNames
+    result: ForwardResult
+    mistake: Optional[UnitMistake]  # what unit mistake the lengths look like (None: none)
+    header: Header
+    tip: Optional[PoseStamped] = None
+    path: Optional[Path] = None
+    config: Optional[JointState] = None
+    tf: Optional[List[TransformStamped]] = None
+    markers: Optional[MarkerArray] = None
+
+
 class KinematicsNode(Node):
     """Run the forward model on every ``cable_lengths`` message."""
+
+    #: Its executor (:func:`~cdsm_ros.ros.runtime.node_executor`): it wakes at the input
+    #: rate (the actuator's 100 Hz), and at rest the executor is most of its cost.
+    EXECUTOR = staticmethod(EventsExecutor)
 
     def __init__(self, **kwargs) -> None:
         super().__init__('kinematics_node', **kwargs)
@@ -93,6 +129,7 @@ class KinematicsNode(Node):
         self.unit_warnings = 0          # inputs that looked given in the wrong unit
         self.last_unit_warning = ''     # the latest such warning
         self._unit_warned: Dict[str, float] = {}    # cause -> monotonic time last logged
+        self._last: Optional[Outputs] = None        # the latest accepted input's outputs
         self.get_logger().info(
             f'{self._model.geometry.n_sections} section(s), cables {self._model.cable_names}, '
             f'd = {self._model.geometry.cable_offset.tolist()} m, frames {self._frames.base} '
@@ -124,35 +161,74 @@ class KinematicsNode(Node):
         lengths = None
         try:
             lengths = joint_positions(msg, self._model.cable_names)
-            result = self._model.forward(lengths)
+            out = self._outputs(lengths)
         except ValueError as exc:
             if lengths is not None:
-                self._check_units(lengths)
+                self._report_units(self._units_mistake(lengths))
             self.refused += 1
             self.last_refusal = str(exc)
             self.get_logger().warning(f'cable_lengths refused, nothing published: {exc}',
                                       throttle_duration_sec=WARN_PERIOD)
             return
-        self._check_units(lengths, result.config.bend_angle)
+        self._report_units(out.mistake)
         if self.pending:
             self.get_logger().warning(f'parameter change pending: {self.pending}',
                                       throttle_duration_sec=PENDING_PERIOD)
-        stamp = self.get_clock().now().to_msg() if stamp_is_zero(msg.header.stamp) \
+        out.header.stamp = self.get_clock().now().to_msg() if stamp_is_zero(msg.header.stamp) \
             else msg.header.stamp
-        header = Header(stamp=stamp, frame_id=self._frames.base)
-        self._pub_tip.publish(pose_stamped(result.tip, header))
-        self._pub_path.publish(path_msg(result.backbone, header))
-        self._pub_config.publish(configuration_msg(result.config, header))
-        if self._tf is not None:
-            self._tf.send(section_tf(result.config, header, self._frames))
+        # Each message is built on the first input that has a subscriber for it; a topic
+        # nobody subscribes gets nothing (a volatile subscriber that comes later would not
+        # get past messages anyway), and a repeated input only restamps what was built.
+        result, g = out.result, self._model.geometry
+        if self._pub_tip.get_subscription_count() > 0:
+            if out.tip is None:
+                out.tip = pose_stamped(result.tip, out.header)
+            self._pub_tip.publish(out.tip)
+        if self._pub_path.get_subscription_count() > 0:
+            if out.path is None:
+                out.path = path_msg(result.backbone, out.header)
+            self._pub_path.publish(out.path)
+        if self._pub_config.get_subscription_count() > 0:
+            if out.config is None:
+                out.config = configuration_msg(result.config, out.header)
+            self._pub_config.publish(out.config)
+        if self._tf is not None and self._tf.subscribed:
+            if out.tf is None:
+                out.tf = section_tf(result.config, out.header, self._frames)
+            for transform in out.tf:        # each has its own header (its parent frame)
+                transform.header.stamp = out.header.stamp
+            self._tf.send(out.tf)
         if self._pub_markers.get_subscription_count() > 0:     # markers are the costly part
-            g = self._model.geometry
-            self._pub_markers.publish(robot_markers(
-                result.backbone, result.section_ends, g.cable_offset, g.cable_angles,
-                self._model.backbone_samples, header))
+            if out.markers is None:
+                out.markers = robot_markers(result.backbone, result.section_ends,
+                                            g.cable_offset, g.cable_angles,
+                                            self._model.backbone_samples, out.header)
+            self._pub_markers.publish(out.markers)
 
-    def _check_units(self, lengths, bend_angle=None) -> None:
-        """Warn (once per WARN_PERIOD per cause) when the lengths look given in mm.
+    @property
+    def last_outputs(self) -> Optional[Outputs]:
+        """The model's result and messages for the latest accepted input (None: none yet)."""
+        return self._last
+
+    def _outputs(self, lengths: np.ndarray) -> Outputs:
+        """Return the outputs of ``lengths``: the last ones if they are bit-identical.
+
+        A suite at rest sends the same measured lengths at the control rate; the model in use
+        gives them the same result, so it is computed once (raises ValueError if refused).
+        """
+        key = lengths.tobytes()
+        last = self._last
+        if last is not None and last.key == key and last.model is self._model \
+                and last.frames is self._frames:
+            return last
+        result = self._model.forward(lengths)
+        self._last = Outputs(key, self._model, self._frames, result,
+                             self._units_mistake(lengths, result.config.bend_angle),
+                             Header(frame_id=self._frames.base))
+        return self._last
+
+    def _units_mistake(self, lengths, bend_angle=None) -> Optional[UnitMistake]:
+        """Return the unit mistake ``lengths`` look like (None: they look right).
 
         Parameters
         ----------
@@ -161,8 +237,11 @@ class KinematicsNode(Node):
         bend_angle : numpy.ndarray, shape (n_sections,), optional
             Their bend angles [rad] (None when the model refused them).
         """
-        mistake = check_length_scale(lengths, self._model.geometry.cable_offset,
-                                     bend_angle=bend_angle)
+        return check_length_scale(lengths, self._model.geometry.cable_offset,
+                                  bend_angle=bend_angle)
+
+    def _report_units(self, mistake: Optional[UnitMistake]) -> None:
+        """Count an input that looks given in mm; warn once per WARN_PERIOD per cause."""
         if mistake is None:
             return
         self.unit_warnings += 1
@@ -298,7 +377,8 @@ HELP_PARAMETERS = {'kinematics_node': [*robot_parameter_docs(), *spec_parameter_
 
 def main(args=None) -> int:
     """Run kinematics_node (``--help`` for the usage)."""
-    return run([KinematicsNode], args, command='kinematics_node')
+    return run([KinematicsNode], args, command='kinematics_node',
+               executor_factory=node_executor(KinematicsNode))
 
 
 if __name__ == '__main__':

@@ -152,6 +152,32 @@ def spin_until(executor, done: Callable[[], object], period: float = 0.1) -> Non
         executor.spin_once(timeout_sec=period)
 
 
+def node_executor(node: Union[Node, type, None],
+                  default: Callable[..., Executor] = SingleThreadedExecutor
+                  ) -> Callable[..., Executor]:
+    """Return the executor (a factory called with ``context=``) a node runs on.
+
+    A node class may name its executor with an ``EXECUTOR`` attribute (the runtime knows no
+    node class): ``rclpy.experimental.EventsExecutor`` for a node that wakes at an input's
+    rate, where the SingleThreadedExecutor's wait-set rebuild in Python on every wake is
+    most of its cost at rest (the kinematics node at 100 Hz ``cable_lengths``: 7.6 % of a
+    core on SingleThreadedExecutor, 3.5 % on EventsExecutor; ``bench/bench_idle.py``).
+    Rclpy 7.1's EventsExecutor has no guard conditions and does not await coroutine
+    callbacks (a node with either names the SingleThreadedExecutor), and its ``spin()``
+    busy-loops on a whole core (rclpy 7.1.5): the runtime only calls ``spin_once`` with a
+    timeout (:func:`spin_until`, :class:`NodeThreadsExecutor`). Otherwise: ``default``.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node or node class, optional
+        The node, or its class (a node main's factory).
+    default : callable
+        The executor of a node whose class names none.
+    """
+    cls = node if isinstance(node, type) else type(node)
+    return getattr(cls, 'EXECUTOR', None) or default
+
+
 class NodeThreadsExecutor:
     """Spin each node on its own SingleThreadedExecutor in its own thread.
 
@@ -160,10 +186,23 @@ class NodeThreadsExecutor:
     100 Hz control timer at 26-46 Hz (motor_states), while one executor per node keeps it
     at 100 Hz; and a slow callback of one node still cannot hold up another. The interface
     is the part of ``rclpy.executors.Executor`` the suite uses.
+
+    Each node runs on the executor its class names (:func:`node_executor`), else on
+    ``node_executor``.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context, optional
+        Default: the global context.
+    node_executor : callable
+        The executor of a node whose class names none, called as
+        ``node_executor(context=...)``.
     """
 
-    def __init__(self, context: Optional[Context] = None) -> None:
+    def __init__(self, context: Optional[Context] = None,
+                 node_executor: Callable[..., Executor] = SingleThreadedExecutor) -> None:
         self._context = context or rclpy.get_default_context()
+        self._node_executor = node_executor
         self._executors: list = []
         self._threads: list = []
         self._stop = threading.Event()
@@ -172,7 +211,7 @@ class NodeThreadsExecutor:
 
     def add_node(self, node: Node) -> bool:
         """Give ``node`` an executor of its own (started by the next spin call)."""
-        executor = SingleThreadedExecutor(context=self._context)
+        executor = node_executor(node, self._node_executor)(context=self._context)
         executor.add_node(node)
         self._executors.append(executor)
         return True

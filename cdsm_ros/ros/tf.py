@@ -176,6 +176,11 @@ class TfBroadcaster:
         self._pub = node.create_publisher(message_type, TF_TOPIC, TF_QOS)
         self._pub_static = node.create_publisher(message_type, TF_STATIC_TOPIC, TF_STATIC_QOS)
 
+    @property
+    def subscribed(self) -> bool:
+        """True while /tf has a subscriber (a listener, RViz, a recorder)."""
+        return self._pub.get_subscription_count() > 0
+
     def send(self, transforms: Sequence[TransformStamped]) -> None:
         """Publish ``transforms`` on /tf in one message."""
         self._pub.publish(self._type(transforms=list(transforms)))

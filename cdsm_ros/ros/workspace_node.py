@@ -44,6 +44,7 @@ from typing import Deque, Dict, List, Optional
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from rcl_interfaces.msg import ParameterEvent, SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, qos_profile_parameter_events, QoSProfile
@@ -63,7 +64,7 @@ from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_
 from cdsm_ros.ros.node_support import spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.ros.parameters import declare_spec
-from cdsm_ros.ros.runtime import run
+from cdsm_ros.ros.runtime import node_executor, run
 from cdsm_ros.ros.tf import frame_problem
 from cdsm_ros.workspace_box import prepare, SPOOL_PARAMS
 from cdsm_ros.workspace_markers import marker_specs, stamp_marker_array
@@ -132,6 +133,12 @@ class WorkspaceNode(Node):
         The last published result (``points``: the published cloud, at most
         ``workspace.cloud_max_points`` of the tip points).
     """
+
+    #: Its executor (:func:`~cdsm_ros.ros.runtime.node_executor`): ``~/compute`` awaits a
+    #: future and the worker wakes the node through a guard condition, neither of which
+    #: rclpy 7.1's EventsExecutor has ('Guard conditions not supported'). At rest the node
+    #: has nothing to wake for (no timer; ``/parameter_events`` only on a change).
+    EXECUTOR = SingleThreadedExecutor
 
     def __init__(self, **kwargs) -> None:
         super().__init__('workspace_node', **kwargs)
@@ -364,7 +371,8 @@ HELP_PARAMETERS = {'workspace_node': [
 
 def main(args=None) -> int:
     """Run workspace_node (``--help`` for the usage)."""
-    return run([WorkspaceNode], args, command='workspace_node')
+    return run([WorkspaceNode], args, command='workspace_node',
+               executor_factory=node_executor(WorkspaceNode))
 
 
 if __name__ == '__main__':

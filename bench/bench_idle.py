@@ -1,0 +1,322 @@
+"""Benchmark the idle cost of the suite: CPU of each process at rest, against an empty node.
+
+The suite is started as a new user starts it, with the default params file
+(``config/cdsm.yaml``: simulated drives in the actuator process, 100 Hz control rate):
+
+- ``separate``: ``actuator_node``, ``kinematics_node`` and ``workspace_node``, one process
+  each, as ``launch/cdsm.launch.py`` starts them (the installed executables in
+  ``lib/cdsm_ros``, ``--ros-args --params-file config/cdsm.yaml``);
+- ``bringup``: the whole suite in one process;
+- ``baseline``: a process that only spins an empty rclpy node on a SingleThreadedExecutor.
+
+Each layout runs alone, in a private ``ROS_DOMAIN_ID`` with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Once it is up (a probe node got a ``tip_pose``
+and the workspace's start-up cloud, or saw the empty node) the probe leaves, the suite is
+left alone for ``--settle`` s, then the CPU time of each process (utime + stime of all its
+threads and of its children, from ``/proc/<pid>/stat``) is taken over ``--seconds`` s of
+wall time. Nothing commands the suite: it is at rest, drives enabled and holding.
+
+Reported per process: % of one core and the ratio to the empty node; per layout the total,
+its ratio and ``goal_met`` (total under ``GOAL`` % of one core, the issue's goal).
+``--executors`` also runs the layouts with every node process on a chosen executor
+(``single_threaded``: rclpy's SingleThreadedExecutor; ``events``: rclpy's EventsExecutor;
+``bringup``: one thread per node, each on that executor) through this file's ``--run``
+mode, which runs the node's own classes through :func:`cdsm_ros.ros.runtime.run` as the
+executable's ``main`` does; ``default`` is the executables as installed.
+
+Run: ``.venv/bin/python bench/bench_idle.py [--seconds S] [--layouts separate bringup]
+[--executors default events single_threaded]``. Prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Dict, List, Optional, Sequence
+
+HERE = Path(__file__).resolve().parent
+PARAMS = HERE.parent / 'config' / 'cdsm.yaml'
+#: Where ``ros2 run cdsm_ros <executable>`` finds the executables (``make setup``'s venv).
+EXECUTABLES = Path(sys.prefix) / 'lib' / 'cdsm_ros'
+
+#: The issue's goal: the idle suite under this % of one core.
+GOAL = 10.0
+
+#: The processes of each layout (executable names).
+LAYOUTS: Dict[str, Sequence[str]] = {
+    'baseline': ('empty_node',),
+    'separate': ('actuator_node', 'kinematics_node', 'workspace_node'),
+    'bringup': ('bringup',),
+}
+
+#: Executor choices of ``--executors`` ('default': the executables as installed).
+EXECUTOR_CHOICES = ('default', 'single_threaded', 'events')
+
+#: Longest wait for a layout to come up, and for a process to exit after SIGINT [s].
+UP_TIMEOUT = 90.0
+EXIT_TIMEOUT = 20.0
+
+_CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
+
+
+# --- the processes (``--run`` mode: a node process on a chosen executor) ------------------
+
+def _executor_factory(name: str):
+    """Return the executor class (called with ``context=``) for a choice of ``--executors``."""
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor
+
+
+def _empty_node(executor: str) -> int:
+    """Spin an empty node until SIGINT: the baseline (what any rclpy process costs at rest)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    rclpy.init()
+    node = Node('empty_node')
+    spinner = _executor_factory(executor)()
+    spinner.add_node(node)
+    try:
+        spinner.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        spinner.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def run_node(name: str, executor: str, args: List[str]) -> int:
+    """Run one process of a layout (``name``) on ``executor``, as its executable would."""
+    if name == 'empty_node':
+        return _empty_node(executor)
+    from cdsm_ros.ros import runtime
+    factory = _executor_factory(executor)
+    if name == 'bringup':
+        from cdsm_ros.ros.bringup import create_nodes
+        return runtime.run([create_nodes], args, name='bringup', executor_factory=lambda
+                           context=None: runtime.NodeThreadsExecutor(context, factory))
+    from cdsm_ros.ros.actuator_node import ActuatorNode
+    from cdsm_ros.ros.kinematics_node import KinematicsNode
+    from cdsm_ros.ros.workspace_node import WorkspaceNode
+    node = {'actuator_node': ActuatorNode, 'kinematics_node': KinematicsNode,
+            'workspace_node': WorkspaceNode}[name]
+    return runtime.run([node], args, command=name, executor_factory=factory)
+
+
+def command(name: str, executor: str) -> List[str]:
+    """Return the command line of one process of a layout."""
+    if executor == 'default' and name != 'empty_node':
+        head = [str(EXECUTABLES / name)]
+    else:
+        chosen = 'single_threaded' if executor == 'default' else executor
+        head = [sys.executable, str(Path(__file__).resolve()), '--run', name,
+                '--executor', chosen]
+    return [*head, '--ros-args', '--params-file', str(PARAMS)]
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU time of a process [s]: user + system, all threads, with its waited-for children."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    # fields[0] is the state (field 3 of proc(5)): utime, stime, cutime, cstime are 14-17.
+    return sum(int(f) for f in fields[11:15]) / _CLOCK_TICKS
+
+
+def _children_cpu(pid: int) -> float:
+    """CPU time of the living descendants of ``pid`` [s] (a workspace worker, if any)."""
+    parents = {}
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int(
+                    (entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    total, frontier = 0.0, {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier}
+        for child in frontier:
+            try:
+                total += cpu_seconds(child)
+            except OSError:
+                pass
+    return total
+
+
+#: What shows that a process is up, seen by the probe: a topic message (or the node's name).
+#: A tip pose needs the actuator (the lengths) and the kinematics node.
+UP_SIGNS = {'actuator_node': 'tip_pose', 'kinematics_node': 'tip_pose',
+            'workspace_node': 'workspace/points', 'bringup': 'workspace/points',
+            'empty_node': 'empty_node'}
+
+
+def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, timeout: float) -> None:
+    """Wait until every process is up (:data:`UP_SIGNS`) or has exited (it failed)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import PointCloud2
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    probe = Node('idle_bench_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    seen = set()
+    probe.create_subscription(PoseStamped, 'tip_pose', lambda m: seen.add('tip_pose'), 1)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         reliability=ReliabilityPolicy.RELIABLE)
+    probe.create_subscription(PointCloud2, 'workspace/points',
+                              lambda m: seen.add('workspace/points'), latched)
+
+    def up() -> bool:
+        if 'empty_node' in procs and 'empty_node' in probe.get_node_names():
+            seen.add('empty_node')
+        alive = {n for n, p in procs.items() if p.poll() is None}
+        if alive != set(procs):
+            # A process failed: wait only for what the others can show.
+            pose = {'actuator_node', 'kinematics_node'}
+            if not pose <= alive:
+                alive -= pose
+        return {UP_SIGNS[n] for n in alive} <= seen
+    deadline = time.monotonic() + timeout
+    try:
+        while not up():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'not up after {timeout:g} s (seen {sorted(seen)})')
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def measure_layout(layout: str, executor: str, seconds: float, settle: float) -> dict:
+    """Start a layout in a private domain, measure its idle CPU, stop it; return the numbers.
+
+    A process that exits before the window (it cannot run on ``executor``) is reported under
+    ``failed`` with the last line of its output; the others are measured.
+    """
+    names = LAYOUTS[layout]
+    domain = random.randint(30, 101)        # 0..101: ports clear of the ephemeral range
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain),
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'AMENT_PREFIX_PATH': sys.prefix,
+           'RCUTILS_COLORIZED_OUTPUT': '0', 'PYTHONDONTWRITEBYTECODE': '1'}
+    logs = tempfile.TemporaryDirectory(prefix='bench_idle_')
+    procs: Dict[str, subprocess.Popen] = {}
+    try:
+        for name in names:
+            with open(Path(logs.name) / f'{name}.log', 'w') as log:
+                procs[name] = subprocess.Popen(
+                    command(name, executor), env=env, stdout=log, stderr=subprocess.STDOUT,
+                    start_new_session=True, cwd=HERE.parent)
+        try:
+            _wait_up(procs, domain, UP_TIMEOUT)
+        except RuntimeError as exc:
+            raise RuntimeError(f'{layout} ({executor}): {exc}; logs:\n' + _logs(logs.name))
+        time.sleep(settle)
+        failed = {n: _last_line(Path(logs.name) / f'{n}.log') for n, p in procs.items()
+                  if p.poll() is not None}
+        running = {n: p for n, p in procs.items() if n not in failed}
+        start = {n: cpu_seconds(p.pid) + _children_cpu(p.pid) for n, p in running.items()}
+        t0 = time.monotonic()
+        time.sleep(seconds)
+        wall = time.monotonic() - t0
+        used = {n: cpu_seconds(p.pid) + _children_cpu(p.pid) - start[n]
+                for n, p in running.items()}
+    finally:
+        status = _stop(procs)
+        logs.cleanup()
+    pct = {n: round(100.0 * used[n] / wall, 2) for n in running}
+    got = {'executor': executor, 'processes': pct, 'total': round(sum(pct.values()), 2),
+           'exit_status': status, 'wall_s': round(wall, 2)}
+    if failed:
+        got['failed'] = failed
+    return got
+
+
+def _last_line(path: Path) -> str:
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    return lines[-1] if lines else ''
+
+
+def _logs(folder: str) -> str:
+    return '\n'.join(f'--- {p.name}\n{p.read_text()[-3000:]}' for p in Path(folder).iterdir())
+
+
+def _stop(procs: Dict[str, subprocess.Popen]) -> Dict[str, Optional[int]]:
+    """SIGINT every process (as Ctrl-C in ``ros2 launch``), then wait; SIGKILL a stuck one."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    status: Dict[str, Optional[int]] = {}
+    for name, proc in procs.items():
+        try:
+            status[name] = proc.wait(EXIT_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(EXIT_TIMEOUT)
+            status[name] = None         # did not stop on SIGINT
+    return status
+
+
+def main(argv=None) -> dict:
+    """Run the benchmark and print the JSON result."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=30.0,
+                        help='measurement window per layout [s] (default 30)')
+    parser.add_argument('--settle', type=float, default=3.0,
+                        help='rest between the layout being up and the window [s]')
+    parser.add_argument('--layouts', nargs='+', default=['separate', 'bringup'],
+                        choices=[k for k in LAYOUTS if k != 'baseline'],
+                        help='suite layouts to measure (the baseline always runs)')
+    parser.add_argument('--executors', nargs='+', default=['default'],
+                        choices=EXECUTOR_CHOICES, help='executor of the node processes')
+    parser.add_argument('--run', help=argparse.SUPPRESS)           # one process (internal)
+    parser.add_argument('--executor', default='default', help=argparse.SUPPRESS)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    args = parser.parse_args(argv[:split])
+    if args.run:
+        raise SystemExit(run_node(args.run, args.executor, argv[split:]))
+
+    base = measure_layout('baseline', 'single_threaded', args.seconds, args.settle)
+    baseline = max(base['total'], 100.0 / _CLOCK_TICKS / args.seconds)   # >= one tick
+    layouts = {}
+    for executor in args.executors:
+        for layout in args.layouts:
+            key = layout if executor == 'default' else f'{layout}/{executor}'
+            got = measure_layout(layout, executor, args.seconds, args.settle)
+            got['ratio_to_baseline'] = {n: round(v / baseline, 1)
+                                        for n, v in got['processes'].items()}
+            got['total_ratio_to_baseline'] = round(got['total'] / baseline, 1)
+            got['goal_met'] = got['total'] < GOAL and 'failed' not in got
+            layouts[key] = got
+    result = {
+        'seconds': args.seconds, 'cpus': os.cpu_count(),
+        'unit': '% of one core', 'goal_pct': GOAL,
+        'baseline_empty_node_pct': base['total'],
+        'layouts': layouts,
+        'goal_met': all(v['goal_met'] for v in layouts.values()),
+    }
+    print(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == '__main__':
+    main()
