@@ -217,10 +217,9 @@ def _solve_block(q: np.ndarray, longest: float, geometry: CableGeometry, noise: 
 
     ``q`` (B, n_cables) are checked lengths, ``longest`` their maximum; ``noise`` and ``d_max``
     (n,) the rounding floor of a bend per metre of cable and the largest cable offset through
-    each section. Returns the block's arcs
-    for the transforms if ``want_bends`` (cos and sin of phi as a / theta and b / theta: no
-    trigonometry), else None. Where a whole block is clearly bent or clearly valid, one
-    reduction stands for an elementwise test.
+    each section. Returns the block's arcs for the transforms if ``want_bends`` (cos and sin
+    of phi as a / theta and b / theta: no trigonometry), else None. Where a whole block is
+    clearly bent or clearly valid, one reduction stands for an elementwise test.
     """
     n = geometry.n_sections
     own = q.T.reshape(n, CABLES_PER_SECTION, q.shape[0])   # own[k]: section k's cables (a view)

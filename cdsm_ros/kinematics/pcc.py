@@ -26,7 +26,7 @@ from the cable solve (see :class:`FrameWriter`).
 
 from __future__ import annotations
 
-from typing import Iterator, NamedTuple, Optional, Tuple
+from typing import Iterator, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -148,7 +148,8 @@ def _bend_terms(theta: np.ndarray, length: np.ndarray) -> Tuple[np.ndarray, ...]
     return st, vers, axial, radial
 
 
-def _write_arc(out: np.ndarray, c, s, terms) -> None:
+def _write_arc(out: np.ndarray, c: np.ndarray, s: np.ndarray,
+               terms: Sequence[np.ndarray]) -> None:
     """Write arc transforms into ``out`` of shape (4, 4, ...), zero in row 3.
 
     ``R = Rz(phi) Ry(theta) Rz(-phi) = I + sin(theta) K + (1 - cos(theta)) K^2`` with
@@ -176,7 +177,8 @@ def _write_arc(out: np.ndarray, c, s, terms) -> None:
     out[3, 3] = 1.0
 
 
-def _write_composed(out: np.ndarray, prev: np.ndarray, c, s, terms) -> None:
+def _write_composed(out: np.ndarray, prev: np.ndarray, c: np.ndarray, s: np.ndarray,
+                    terms: Sequence[np.ndarray]) -> None:
     """Write ``prev @ arc`` into ``out`` of shape (4, 4, ...), zero in row 3.
 
     ``prev`` is (3, 4, ...) or (4, 4, ...) and broadcasts. With the columns r0, r1, r2 of its
@@ -242,7 +244,7 @@ def _write_backbone(out: np.ndarray, ends: np.ndarray, bends: Bends, samples: in
     n, count = ends.shape[0], out.shape[2]
     fractions = np.arange(1, samples + 1) / samples
 
-    def per_pose(x):                   # (n, B) -> (B, n, 1): broadcasts over the samples
+    def per_pose(x: np.ndarray) -> np.ndarray:     # (n, B) -> (B, n, 1): over the samples
         return x.T[..., None]
     terms = _bend_terms(per_pose(bends.theta) * fractions,
                         per_pose(bends.arc_length) * fractions)
