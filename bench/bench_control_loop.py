@@ -1,26 +1,34 @@
-"""Benchmark the actuator's control loop while the workspace node computes, suite in one process.
+"""Benchmark the actuator's control loop while the workspace computes and a trial runs.
 
 The suite runs as ``bringup`` and ``cdsm run`` run it: the nodes of
 :func:`cdsm_ros.ros.bringup.create_nodes` in one process, each on its own executor thread
 (:class:`cdsm_ros.ros.runtime.NodeThreadsExecutor`). A probe node (its own executor,
 the main thread) records the ``header.stamp`` of every ``motor_states`` message: the stamp
-is taken in the actuator's state timer callback (in its executor), so its differences are
-the periods of the published states, whatever the delivery delay to the probe. The control
-loop itself (setpoints and safety checks) runs on a thread of its own: its periods are
-reported too (``control_thread_windows``, from :meth:`MotorController.recent_periods`).
+is taken as the actuator publishes a complete measurement (every motor's encoder frame, at
+``actuation.encoder_rate``), so its differences are the periods of the published states,
+whatever the delivery delay to the probe. The control loop itself (setpoints and safety
+checks) runs on a thread of its own: its periods are reported too
+(``control_thread_windows``, from :meth:`MotorController.recent_periods`: the intervals
+between its ticks, periodic or started by a command).
 
 Windows of the same run: a short baseline (no computation, ``--baseline-seconds``); from a
 ``~/compute`` request with ``workspace.samples`` at its largest allowed value
 (:data:`cdsm_ros.workspace_box.SAMPLES_MAX`) until its answer; then a second baseline as
 long as the computation took (same number of periods, so its p99 and longest period compare
-fairly: on a shared machine the load of other jobs moves both). Reported for each: p50 and
+fairly: on a shared machine the load of other jobs moves both); then a trial
+(``--trial``, default ``config/trials/circle.yaml``) played by a trial runner at the control
+rate and recorded by a recorder (both nodes of this process, as ``cdsm trial --record`` runs
+them), while the kinematics node computes every tip pose. Reported for each: p50 and
 p99 of the period and the longest period, over the nominal ``1 / actuation.control_rate``,
-and the periods above two nominal ones, and the load average around the run; goal: p99 <=
-1.5 nominal and no period above 2 nominal while computing. ``--thread`` adds a last window,
+and the periods above two nominal ones, and the load average around the run; goals: p99 <=
+1.5 nominal and no period above 2 nominal while computing, and p99 <= 1.5 nominal of the
+control thread during the trial (``trial_goal_met``). ``--thread`` adds a last window,
 the computation run as it was before the worker process (a thread of this process).
+``--control-rate HZ`` sets ``actuation.control_rate`` and ``encoder_rate`` (at most 500 Hz
+for 3 motors within the bus-load budget); ``--skip-compute`` runs the trial window alone.
 
 Run: ``.venv/bin/python bench/bench_control_loop.py [--baseline-seconds S] [--samples N]
-[--thread]``. Prints one JSON.
+[--thread] [--control-rate HZ] [--trial FILE] [--skip-compute]``. Prints one JSON.
 """
 
 from __future__ import annotations
@@ -28,7 +36,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 import random
+import tempfile
 import threading
 import time
 from typing import Callable, Dict, List
@@ -39,13 +49,19 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from cdsm_ros.actuation.config import DEFAULTS
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
+from cdsm_ros.ros.recorder import Recorder
 from cdsm_ros.ros.runtime import NodeThreadsExecutor
+from cdsm_ros.ros.trial_runner import TrialRunner
+from cdsm_ros.trials import load_trial, TrialLimits
 from cdsm_ros.workspace_box import compute_from_params, SAMPLES_MAX
+
+TRIAL = Path(__file__).resolve().parent.parent / 'config' / 'trials' / 'circle.yaml'
 
 GOAL_P99 = 1.5        # p99 of the period, in nominal periods
 GOAL_MAX = 2.0        # longest period, in nominal periods
@@ -103,6 +119,42 @@ def meets_goal(window: Dict[str, object]) -> bool:
     return window['p99_over_nominal'] <= GOAL_P99 and window['max_over_nominal'] <= GOAL_MAX
 
 
+def play_recorded(probe: Probe, trial_path: Path, rate: float, bag: Path,
+                  answer: Dict[str, object]) -> Callable[[], None]:
+    """Return a window's run: the trial played at ``rate`` Hz and recorded to ``bag``.
+
+    The trial runner and the recorder share the probe's executor (the main thread), as
+    ``cdsm trial --record`` runs them on one executor.
+    """
+    trial = load_trial(trial_path, TrialLimits.from_params({}))
+
+    def run() -> None:
+        context = probe.node.context
+        recorder = Recorder(str(bag), context=context)
+        overrides = [Parameter('publish_rate', value=float(rate)),
+                     Parameter('min_subscribers', value=2)]
+
+        def ready() -> bool:
+            recorder.discover()
+            return not recorder.missing()
+        runner = TrialRunner(trial=trial, ready=ready, parameter_overrides=overrides,
+                             context=context)
+        for node in (recorder, runner):
+            probe.executor.add_node(node)
+        start = time.monotonic()
+        try:
+            probe.spin_until(lambda: runner.done, 120, 'the trial')
+        finally:
+            answer.update(trial=trial_path.name, trial_seconds=round(time.monotonic() - start, 2),
+                          trial_ok=runner.ok, trial_error=runner.error or '',
+                          setpoints_published=runner.published,
+                          messages_recorded=sum(recorder.counts.values()))
+            for node in (runner, recorder):
+                probe.executor.remove_node(node)
+                node.destroy_node()
+    return run
+
+
 def main(argv=None) -> dict:
     """Run the benchmark and print the JSON result."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -111,11 +163,20 @@ def main(argv=None) -> dict:
                         help=f'workspace.samples of the request (default {SAMPLES_MAX})')
     parser.add_argument('--thread', action='store_true',
                         help='also measure the computation on a thread of this process')
+    parser.add_argument('--control-rate', type=float, default=DEFAULTS['control_rate'],
+                        help='actuation.control_rate and encoder_rate [Hz] (default '
+                             f'{DEFAULTS["control_rate"]:g})')
+    parser.add_argument('--trial', type=Path, default=TRIAL,
+                        help='trial played and recorded in the last window')
+    parser.add_argument('--skip-compute', action='store_true',
+                        help='no ~/compute windows: a baseline and the trial only')
     args = parser.parse_args(argv)
-    nominal = 1.0 / DEFAULTS['control_rate']
+    rate = float(args.control_rate)
+    nominal = 1.0 / rate
     context = Context()
     rclpy.init(context=context, domain_id=random.SystemRandom().randint(1, 101))
     params = {'actuation.channel': f'bench_{uuid.uuid4().hex}',
+              'actuation.control_rate': rate, 'actuation.encoder_rate': rate,
               'workspace.compute_on_start': False, 'workspace.samples': args.samples}
     nodes = create_nodes(params, context=context)
     executor = NodeThreadsExecutor(context)
@@ -154,7 +215,7 @@ def main(argv=None) -> dict:
         loop: Dict[str, np.ndarray] = {}
 
         def measured(name: str, run: Callable[[], None]) -> np.ndarray:
-            # Both clocks: motor_states (the state timer in the executor) and the control
+            # Both clocks: motor_states (each measurement, as published) and the control
             # loop's own thread (its ticks during the window).
             before = controller.status().ticks
             periods = probe.window(run)
@@ -162,11 +223,15 @@ def main(argv=None) -> dict:
             return periods
 
         load_before = os.getloadavg()[0]
-        windows = {'baseline': measured('baseline', baseline(args.baseline_seconds)),
-                   'computing_in_worker_process': measured('computing_in_worker_process',
-                                                           worker)}
-        windows['baseline_as_long'] = measured('baseline_as_long',
-                                               baseline(float(answer['seconds'])))
+        windows = {'baseline': measured('baseline', baseline(args.baseline_seconds))}
+        if not args.skip_compute:
+            windows['computing_in_worker_process'] = measured('computing_in_worker_process',
+                                                              worker)
+            windows['baseline_as_long'] = measured('baseline_as_long',
+                                                   baseline(float(answer['seconds'])))
+        with tempfile.TemporaryDirectory(prefix='bench_control_loop_') as folder:
+            windows['trial_recorded'] = measured('trial_recorded', play_recorded(
+                probe, args.trial, rate, Path(folder) / 'bag', answer))
         answer['load_average_1min'] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
         if args.thread:
             windows['computing_in_a_thread_before'] = probe.window(in_thread)
@@ -176,26 +241,32 @@ def main(argv=None) -> dict:
         destroy_nodes(nodes)
         rclpy.try_shutdown(context=context)
     result = {
-        'control_rate_hz': DEFAULTS['control_rate'], 'nominal_period_ms': 1e3 * nominal,
+        'control_rate_hz': rate, 'nominal_period_ms': 1e3 * nominal,
         'workspace_samples': args.samples, 'compute': answer,
         'windows': {name: figures(periods, nominal) for name, periods in windows.items()},
         'control_thread_windows': {name: figures(periods, nominal)
                                    for name, periods in loop.items() if periods.size},
-        'goal': f'while computing: p99 <= {GOAL_P99} nominal, no period above {GOAL_MAX}',
+        'goal': f'while computing: p99 <= {GOAL_P99} nominal, no period above {GOAL_MAX}; '
+                f'while a trial plays and is recorded: p99 of the control thread <= '
+                f'{GOAL_P99} nominal',
     }
-    during = [result[key]['computing_in_worker_process']
-              for key in ('windows', 'control_thread_windows')
-              if 'computing_in_worker_process' in result[key]]
-    quiet = all(meets_goal(result[key]['baseline_as_long'])
-                for key in ('windows', 'control_thread_windows')
-                if 'baseline_as_long' in result[key])
-    result['goal_met'] = bool(answer.get('success')) and all(meets_goal(w) for w in during)
-    result['baseline_as_long_meets_goal'] = quiet
-    result['verdict'] = (
-        'goal met' if result['goal_met'] else
-        'goal not met' if quiet else
-        'goal not met, nor by the baseline of the same length without a computation: the '
-        'load of other jobs on this machine dominates (compare the two windows)')
+    trial = result['control_thread_windows'].get('trial_recorded')
+    result['trial_goal_met'] = bool(answer.get('trial_ok')) and trial is not None and \
+        trial['p99_over_nominal'] <= GOAL_P99
+    if not args.skip_compute:
+        during = [result[key]['computing_in_worker_process']
+                  for key in ('windows', 'control_thread_windows')
+                  if 'computing_in_worker_process' in result[key]]
+        quiet = all(meets_goal(result[key]['baseline_as_long'])
+                    for key in ('windows', 'control_thread_windows')
+                    if 'baseline_as_long' in result[key])
+        result['goal_met'] = bool(answer.get('success')) and all(meets_goal(w) for w in during)
+        result['baseline_as_long_meets_goal'] = quiet
+        result['verdict'] = (
+            'goal met' if result['goal_met'] else
+            'goal not met' if quiet else
+            'goal not met, nor by the baseline of the same length without a computation: the '
+            'load of other jobs on this machine dominates (compare the two windows)')
     print(json.dumps(result, indent=2))
     return result
 

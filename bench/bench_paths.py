@@ -82,6 +82,7 @@ CONFIGS = {
     'two': {'motors': 3, 'rate': 500.0, 'suites': 2},
 }
 ROLES = ('relay', 'actuator', 'kinematics', 'suite')
+TRIAL = Path(__file__).resolve().parent.parent / 'config' / 'trials' / 'circle.yaml'
 PROFILE_DIR = ''            # --profile: the host processes write their profiles here
 
 
@@ -293,10 +294,18 @@ def _host(args) -> int:
             executor.add_node(node)
             executors.append(Spinner(executor, node.get_name()))
         _say({'ready': True, 'pid': os.getpid()})
+        marks = [0] * len(actuators)
         for line in sys.stdin:
             what = line.strip()
             if what == 'stats':
                 _say({'stats': [_actuator_stats(a) for a in actuators]})
+            elif what == 'mark':                # the control ticks from here on: 'periods'
+                marks = [a.controller.status().ticks for a in actuators]
+                _say({'marked': True})
+            elif what == 'periods':
+                _say({'periods': [a.controller.recent_periods(
+                    a.controller.status().ticks - mark).tolist()
+                    for a, mark in zip(actuators, marks)]})
             elif what == 'stop':
                 break
         out: Dict[str, Any] = {'actuators': [_actuator_stats(a) for a in actuators]}
@@ -431,7 +440,7 @@ class HostProcess:
 class Probe:
     """The measuring node (EventsExecutor on a thread): command publisher, state recorder."""
 
-    def __init__(self, context, namespaces: Sequence[str]) -> None:
+    def __init__(self, context, namespaces: Sequence[str], stages: bool = False) -> None:
         from geometry_msgs.msg import PoseStamped
         from rclpy.node import Node
         from rclpy.qos import QoSProfile
@@ -449,8 +458,9 @@ class Probe:
             base = f'/{ns}/' if ns else '/'
             self.node.create_subscription(JointState, base + 'motor_states',
                                           self._joint(rec['motor_states']), depth)
-            self.node.create_subscription(JointState, base + 'cable_lengths',
-                                          self._joint(rec['cable_lengths']), depth)
+            if stages:      # a second reader of cable_lengths: it slows the kinematics' copy
+                self.node.create_subscription(JointState, base + 'cable_lengths',
+                                              self._joint(rec['cable_lengths']), depth)
             self.node.create_subscription(PoseStamped, base + 'tip_pose',
                                           self._stamped(rec['tip_pose']), depth)
             self.pubs[ns] = {t: self.node.create_publisher(Float64MultiArray, base + t, 10)
@@ -814,9 +824,8 @@ def command_values(motors: int, frac: float, topic: str) -> List[float]:
     return [-0.5 + RAMP * frac + 0.05 * k for k in range(motors)]
 
 
-def run_suites(probe: Probe, suites: List[Suite], rates: Sequence[float], seconds: float,
-               length_window: bool) -> Dict[str, Any]:
-    """Run the command windows on every suite at once and return the raw figures."""
+def live(probe: Probe, suites: List[Suite]) -> None:
+    """Wait until every suite answers: commands discovered, tip poses, drives enabled."""
     for suite in suites:
         suite.ready()
     for suite in suites:
@@ -831,6 +840,12 @@ def run_suites(probe: Probe, suites: List[Suite], rates: Sequence[float], second
             if count != 1:
                 raise RuntimeError(f'{count} publishers of {base + topic} in this ROS domain: '
                                    'another run shares it')
+
+
+def run_suites(probe: Probe, suites: List[Suite], rates: Sequence[float], seconds: float,
+               length_window: bool) -> Dict[str, Any]:
+    """Run the command windows on every suite at once and return the raw figures."""
+    live(probe, suites)
     windows = [('motor_commands', r) for r in rates]
     if length_window:
         windows.append(('cable_length_commands', suites[0].rate))
@@ -870,6 +885,53 @@ def run_suites(probe: Probe, suites: List[Suite], rates: Sequence[float], second
     return {'plan': plan, 'data': data}
 
 
+def period_figures(periods: Sequence[float], rate: float) -> Optional[Dict[str, Any]]:
+    """Control periods [s] over the nominal ``1 / rate``: p50, p99, max, and their count."""
+    arr = np.asarray(periods, dtype=float) * rate
+    if arr.size == 0:
+        return None
+    return {'p50_over_nominal': round(float(np.percentile(arr, 50)), 3),
+            'p99_over_nominal': round(float(np.percentile(arr, 99)), 3),
+            'max_over_nominal': round(float(arr.max()), 3), 'periods': int(arr.size)}
+
+
+def run_trial(probe: Probe, executor: str, env, rate: float, trial: Path) -> Dict[str, Any]:
+    """Play ``trial`` with ``cdsm trial --record`` (its own process) on a 3-motor suite.
+
+    Reported: the control loop's periods during the trial (the actuator's own thread), the
+    setpoint frames per second, and the sensing path meanwhile.
+    """
+    suite = Suite(3, rate, executor, 'processes', env)
+    try:
+        live(probe, [suite])
+        suite.actuator.ask('mark', 'marked')
+        cdsm = Path(sys.executable).parent / 'cdsm'
+        with tempfile.TemporaryDirectory(prefix='bench_paths_trial_') as folder:
+            t0 = time.time()
+            done = subprocess.run([str(cdsm), 'trial', str(trial), '--record',
+                                   str(Path(folder) / 'bag'), '--rate', f'{rate:g}'],
+                                  env=env, capture_output=True, text=True, timeout=180)
+            t1 = time.time()
+        periods = suite.actuator.ask('periods', 'periods', 30.0)['periods'][0]
+        data = suite.stop()
+    finally:
+        suite.kill()
+    ids = suite.params['actuation.node_ids']
+    # The trial waits for the actuator and ramps from where the drives are: its first
+    # second is not counted.
+    frames = [f for f in data['setpoints'] if f[1] == ids[0] and t0 + 1.0 <= f[0] <= t1]
+    control = period_figures(periods, rate)
+    return {
+        'trial': trial.name, 'rate_hz': rate, 'executor': executor,
+        'exit_status': done.returncode, 'seconds': round(t1 - t0, 2),
+        'stderr_tail': done.stderr.strip().splitlines()[-2:],
+        'setpoint_frames_per_s_motor_1': round(len(frames) / max(t1 - t0 - 1.0, 1e-9), 1),
+        'control_period': control,
+        'control_p99_within_1.5x': bool(control and control['p99_over_nominal'] <= 1.5),
+        'sensing': sensing_figures(data['encoders'], probe.records[''], ids, t0 + 1.0, t1),
+    }
+
+
 def suite_figures(raw: Dict[str, Any], suites: List[Suite], probe: Probe) -> Dict[str, Any]:
     """Figures per suite and window from :func:`run_suites`' raw data."""
     out: Dict[str, Any] = {}
@@ -893,15 +955,11 @@ def suite_figures(raw: Dict[str, Any], suites: List[Suite], probe: Probe) -> Dic
             fig['sensing'] = sensing_figures(data['encoders'], probe.records[ns], ids,
                                              w['t0'], w['t1'])
             windows.append(fig)
-        periods = np.asarray(data.get('control_periods', [[]])[0])
         out[ns or '/'] = {
             'motors': suite.motors, 'control_rate_hz': suite.rate,
             'encoder_rate_hz': suite.rate, 'windows': windows,
-            'control_period': ({
-                'p50_over_nominal': round(float(np.percentile(periods, 50)) * suite.rate, 3),
-                'p99_over_nominal': round(float(np.percentile(periods, 99)) * suite.rate, 3),
-                'max_over_nominal': round(float(periods.max()) * suite.rate, 3)}
-                if periods.size else None),
+            'control_period': period_figures(data.get('control_periods', [[]])[0],
+                                             suite.rate),
         }
     return out
 
@@ -952,16 +1010,21 @@ def main(argv=None) -> dict:
     """Run the benchmark (or, with ``--role``, one of its host processes)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=3.0, help='length of each window')
-    parser.add_argument('--only', default='relay,kin,m3,m9,two',
+    parser.add_argument('--only', default='relay,kin,m3,m9,two,trial',
                         help='subset: relay, kin (the kinematics node as a relay), m3 (3 '
-                             'motors), m9 (9 motors), two (2 suites)')
+                             'motors), m9 (9 motors), two (2 suites), trial (the control '
+                             'loop while cdsm trial --record plays)')
     parser.add_argument('--rates', default='100,500,1000',
                         help='command rates [Hz]; each suite adds its own control rate')
     parser.add_argument('--executors', default='events,single',
                         help='host executors for m3 (the others use the first)')
     parser.add_argument('--layout', default='processes', choices=('processes', 'threads'))
+    parser.add_argument('--trial', default=str(TRIAL),
+                        help='trial of the "trial" subset (cdsm trial --record, 500 Hz)')
     parser.add_argument('--relay-rate', type=float, default=500.0)
     parser.add_argument('--output', help='also write the JSON here')
+    parser.add_argument('--stages', action='store_true',
+                        help='also subscribe cable_lengths (its latency; one more reader)')
     parser.add_argument('--profile', default='',
                         help='folder: every host process writes a cProfile of each of its '
                              'threads there (slows them down: figures not comparable)')
@@ -992,7 +1055,7 @@ def main(argv=None) -> dict:
     context = Context()
     init([], context)
     namespaces = ['', 'arm1', 'arm2', 'kin']
-    probe = Probe(context, namespaces)
+    probe = Probe(context, namespaces, stages=args.stages)
     started = time.monotonic()
     result: Dict[str, Any] = {'seconds_per_window': args.seconds, 'layout': args.layout,
                               'load_average_1min_before': round(os.getloadavg()[0], 2),
@@ -1002,6 +1065,12 @@ def main(argv=None) -> dict:
             for kind in ('single', 'events'):
                 result['relay'][kind] = run_relay(probe, kind, env, args.relay_rate,
                                                   args.seconds)
+        if 'trial' in only:
+            result['trial'] = {kind: run_trial(probe, kind, env, CONFIGS['m3']['rate'],
+                                               Path(args.trial))
+                               for kind in executors[:1]}
+            for rec in probe.records[''].values():
+                rec.clear()
         if 'kin' in only:
             result['kinematics_relay'] = {
                 kind: run_kinematics_relay(probe, kind, env, args.relay_rate, args.seconds)

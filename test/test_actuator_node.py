@@ -454,7 +454,9 @@ def test_a_command_goes_out_at_once_from_the_callers_thread(rig, monkeypatch):
 def test_motor_states_follow_the_measurements_not_a_timer(ros):
     """One motor_states message per complete measurement (every motor's encoder frame)."""
     rig = Rig(ros, **{'actuation.encoder_rate': 0.1, 'actuation.feedback_timeout': 30.0})
-    rig.ros.spin_until(lambda: rig.motors, what="the simulator's first measurement")
+    # The simulator's first measurement goes out as it starts (published if the node was
+    # active by then); its next one comes 10 s later.
+    rig.ros.spin_until(lambda: rig.node.bus.encoder_cycles >= 1, what='the first measurement')
     rig.ros.spin_for(0.3)
     rig.motors.clear()
     rig.ros.spin_for(0.5)              # no new measurement: nothing (the timer was 100 Hz)

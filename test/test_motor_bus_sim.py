@@ -350,6 +350,17 @@ def test_on_encoder_cycle_fires_once_per_complete_measurement(channel, raw):
         wait_until(lambda: len(cycles) == 2, what='the second measurement')
 
 
+def test_the_simulator_ticks_fast_enough_for_its_frame_rates(channel):
+    """A frame goes out on a tick only: 500 Hz needs a 1 ms tick (motor_sim_node sets none)."""
+    for rates, tick in (({}, 0.005), ({'encoder_rate': 500.0}, 0.001),
+                        ({'encoder_rate': 50.0, 'heartbeat_rate': 250.0}, 0.002)):
+        sim = ODriveSimulator(IDS, channel=channel, start=False, **rates)
+        assert sim.tick == pytest.approx(tick)
+        sim.close()
+    with pytest.raises(ConfigError, match='tick'):
+        ODriveSimulator(IDS, channel=channel, start=False, tick=0.0)
+
+
 # --- review findings: each test failed before its fix ----------------------------------------
 
 def test_heartbeats_without_positions_are_stale(channel):

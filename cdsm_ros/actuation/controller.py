@@ -50,7 +50,8 @@ _log = logging.getLogger(__name__)
 
 #: Control periods kept for the statistics (about 10 s at 100 Hz; the last ones count).
 PERIOD_WINDOW = 1000
-#: Control periods kept for :meth:`MotorController.recent_periods` (60 s at 100 Hz).
+#: Control periods kept for :meth:`MotorController.recent_periods` (60 s at 100 Hz; at a
+#: higher control rate, 60 s of it).
 PERIOD_HISTORY = 6000
 #: Setpoints that may go out back to back (the token bucket's depth; the average stays at
 #: the control rate): commands at the control rate that bunch after a delay of up to three
@@ -150,7 +151,7 @@ class MotorController:
         self._grace_until = 0.0
         self._last_send_ok = self._clock()
         self._ticks = 0
-        self._periods: Deque[float] = deque(maxlen=PERIOD_HISTORY)
+        self._periods: Deque[float] = deque(maxlen=max(PERIOD_HISTORY, int(60 * self.rate)))
         self._last_tick: Optional[float] = None
         self._due = self._clock()               # the next periodic tick
         self._tokens = float(SETPOINT_BURST)    # setpoints that may go out now
@@ -186,10 +187,15 @@ class MotorController:
         return {'p50': float(np.percentile(periods, 50)),
                 'p99': float(np.percentile(periods, 99)), 'max': float(periods.max())}
 
-    def recent_periods(self, count: int = PERIOD_HISTORY) -> np.ndarray:
-        """Return the last ``count`` control periods [s], oldest first, shape (<= count,)."""
+    def recent_periods(self, count: Optional[int] = None) -> np.ndarray:
+        """Return the last ``count`` control periods [s], oldest first, shape (<= count,).
+
+        ``count`` None: every period kept (the last minute at least).
+        """
         with self._lock:
             periods = list(self._periods)
+        if count is None:
+            return np.array(periods, dtype=float)
         return np.array(periods[-count:] if count > 0 else [], dtype=float)
 
     # --- the loop ----------------------------------------------------------------------------

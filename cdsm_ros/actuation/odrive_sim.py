@@ -74,8 +74,9 @@ class ODriveSimulator:
         python-can interface (default ``'virtual'``).
     bus : can.BusABC, optional
         Use this bus instead of opening one (not shut down by :meth:`close`).
-    tick : float
-        Simulation period [s].
+    tick : float, optional
+        Simulation period [s]; default: 5 ms, or half the period of the faster cyclic frame
+        when that is shorter (a frame can only go out on a tick: 500 Hz needs 1 ms).
     encoder_rate, heartbeat_rate : float
         Cyclic Get_Encoder_Estimates and Heartbeat rates per drive [Hz]; 0 turns one off
         (RTR requests are still answered).
@@ -97,7 +98,8 @@ class ODriveSimulator:
 
     def __init__(self, node_ids: Sequence[int], *, channel: Optional[str] = None,
                  interface: str = 'virtual', bus: Optional[can.BusABC] = None,
-                 tick: float = 0.005, encoder_rate: float = 100.0, heartbeat_rate: float = 10.0,
+                 tick: Optional[float] = None, encoder_rate: float = 100.0,
+                 heartbeat_rate: float = 10.0,
                  velocity_limit: float = 20.0, accel_limit: float = 200.0,
                  initial_positions: Optional[Sequence[float]] = None,
                  drop_probability: float = 0.0, delay: float = 0.0, seed: Optional[int] = None,
@@ -107,8 +109,12 @@ class ODriveSimulator:
             raise ConfigError(f'simulator node ids must be distinct, got {ids}')
         for n in ids:
             odrive.arbitration_id(n, 0)
-        if not tick > 0 or encoder_rate < 0 or heartbeat_rate < 0:
-            raise ConfigError('tick must be > 0 s and rates >= 0 Hz')
+        if encoder_rate < 0 or heartbeat_rate < 0:
+            raise ConfigError('rates must be >= 0 Hz')
+        if tick is None:
+            tick = min(0.005, 0.5 / max(encoder_rate, heartbeat_rate, 1e-9))
+        if not tick > 0:
+            raise ConfigError('tick must be > 0 s')
         if not velocity_limit > 0 or not accel_limit > 0:
             raise ConfigError('velocity and acceleration limits must be > 0')
         positions = [0.0] * len(ids) if initial_positions is None else list(initial_positions)

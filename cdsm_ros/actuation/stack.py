@@ -110,8 +110,7 @@ class ActuationStack:
             self.simulator = ODriveSimulator(
                 config.node_ids, channel=config.channel, interface=config.interface,
                 encoder_rate=config.encoder_rate, heartbeat_rate=config.heartbeat_rate,
-                velocity_limit=config.velocity_limit or 20.0, accel_limit=config.accel_limit,
-                tick=min(0.005, 0.5 / max(config.encoder_rate, config.heartbeat_rate)))
+                velocity_limit=config.velocity_limit or 20.0, accel_limit=config.accel_limit)
         try:
             kwargs = {'receive_own_messages': False} if config.interface == 'virtual' else {}
             self.bus = MotorBus(

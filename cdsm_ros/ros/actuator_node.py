@@ -184,7 +184,7 @@ class ActuatorNode(LifecycleNode):
         # motor_states/cable_lengths are published from two threads: the CAN receive thread
         # (each complete measurement) and the state timer (while none completes).
         self._publish_lock = threading.Lock()
-        self._last_measurement = -float('inf')      # bus clock of the last one published
+        self._last_measurement = -float('inf')      # bus clock of the last one received
         # Set by the control thread on a change of the robot state; the state timer (in the
         # executor) then publishes /diagnostics at once.
         self._state_changed = threading.Event()
@@ -432,9 +432,10 @@ class ActuatorNode(LifecycleNode):
     # --- timers ----------------------------------------------------------------------------
 
     def _on_measurement(self, now: float) -> None:
-        # The CAN receive thread, right after the frame that completed a measurement.
+        # The CAN receive thread, right after the frame that completed a measurement (noted
+        # in every state: the state timer stands in only while measurements are overdue).
+        self._last_measurement = now
         if self._active:
-            self._last_measurement = now
             self._publish_states()
 
     def _on_state_timer(self) -> None:
