@@ -18,7 +18,7 @@ from ros_harness import overrides
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
-from test_actuator_node import FAST
+from test_actuator_node import FAST as _FAST
 
 from cdsm_ros.actuation import ODriveSimulator
 from cdsm_ros.actuation.protocols.odrive import AxisState
@@ -26,6 +26,10 @@ from cdsm_ros.actuator_status import LifecycleState, parse_statuses
 from cdsm_ros.ros.actuator_node import ActuatorNode
 
 IDS = (1, 2, 3)
+
+# No test here is about a silence: timeouts well above a scheduling stall of a loaded
+# 2-core machine (0.56 s was seen), so that a stall does not latch the safe state mid-test.
+FAST = {**_FAST, 'actuation.feedback_timeout': 2.0, 'actuation.heartbeat_timeout': 2.0}
 
 
 class Managed:
