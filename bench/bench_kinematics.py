@@ -8,8 +8,9 @@ Ratios (no absolute thresholds, except the issue's goal for ``fk_vs_sin``):
 - ``workspace_chunk_memory``: peak traced memory of ``compute_workspace`` on N samples over
   the peak for one chunk's worth (the chunking bounds memory; ~1 means flat in N);
 - ``fk_vs_sin``: ``RobotModel.forward(q, backbone=False)`` of 1e6 samples (one section) over
-  one ``np.sin`` of 1e6 floats (uniform in [0, 1)), medians of 5 interleaved runs of each;
-  ``goal_met`` is ratio <= 10 (issue 12). Three sections are given for reference;
+  one ``np.sin`` of 1e6 floats (uniform in [0, 1)), medians of 5 interleaved runs of each
+  (every time here stops before the call's result is freed); ``goal_met`` is ratio <= 10
+  (issue 12). Three sections are given for reference;
 - ``batch_scaling``: time per sample of that forward call for batches of 1e3 .. 1e7 (1e7 only
   with 4 GB of memory available; its peak traced memory is reported) and ``linearity``, the
   largest over the smallest time per sample for batches of 1e5 and more (1 = linear);
@@ -105,11 +106,13 @@ def _model(sections: int, backbone_samples: int = 20) -> RobotModel:
 
 
 def _times(fn: Callable[[], object], runs: int) -> List[float]:
+    """Return the duration of each call; a result is freed after its clock stops."""
     out = []
     for _ in range(runs):
         start = time.perf_counter()
-        fn()
+        result = fn()
         out.append(time.perf_counter() - start)
+        del result
     return out
 
 

@@ -259,8 +259,7 @@ def _solve_block(q: np.ndarray, longest: float, geometry: CableGeometry, noise: 
     if straight is not None:
         np.copyto(phi, 0.0, where=straight)
     arc[...] = length
-    # kappa.T is the block's contiguous (B, n) part of the output.
-    if positive is None and np.max(kappa.T * d_max) < 1.0:
+    if positive is None and max(kappa[k].max() * d_max[k] for k in range(n)) < 1.0:
         valid[...] = True
     else:
         ok = kappa * d_max[:, None] < 1.0
@@ -271,8 +270,9 @@ def _solve_block(q: np.ndarray, longest: float, geometry: CableGeometry, noise: 
             valid &= ok[k]
     if not want_bends:
         return None
-    scale = theta if straight is None else theta + straight   # 1 where straight: (a, b) is
-    return Bends(theta, a / scale, b / scale, length)          # noise multiplying zeros
+    # 1 / theta, and 1 where straight: there (a, b) is noise that multiplies zeros.
+    inverse = np.divide(1.0, theta if straight is None else theta + straight)
+    return Bends(theta, a * inverse, b * inverse, length, inverse)
 
 
 def configuration_with_validity(lengths, geometry: CableGeometry

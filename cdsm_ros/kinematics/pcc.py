@@ -91,16 +91,22 @@ class Bends(NamedTuple):
         only multiply zeros there).
     arc_length : numpy.ndarray
         l [m].
+    inverse : numpy.ndarray, optional
+        1 / theta where theta > 0 (any finite value where theta is 0), when the caller has it:
+        it saves a division.
     """
 
     theta: np.ndarray
     cos_phi: np.ndarray
     sin_phi: np.ndarray
     arc_length: np.ndarray
+    inverse: Optional[np.ndarray] = None
 
     def block(self, samples: slice) -> 'Bends':
         """Return the bends of a slice of the samples (views)."""
-        return Bends(*(x[:, samples] for x in self))
+        inverse = None if self.inverse is None else self.inverse[:, samples]
+        return Bends(self.theta[:, samples], self.cos_phi[:, samples],
+                     self.sin_phi[:, samples], self.arc_length[:, samples], inverse)
 
 
 def blocks(count: int, sections: int = 1) -> Iterator[slice]:
@@ -123,13 +129,15 @@ def bends_of(config: Configuration) -> Bends:
     return Bends(kappa * length, np.cos(phi), np.sin(phi), length)
 
 
-def _bend_terms(theta: np.ndarray, length: np.ndarray) -> Tuple[np.ndarray, ...]:
+def _bend_terms(theta: np.ndarray, length: np.ndarray, inverse: Optional[np.ndarray] = None
+                ) -> Tuple[np.ndarray, ...]:
     """Return sin(theta), 1 - cos(theta), sin(theta) / kappa and (1 - cos(theta)) / kappa.
 
     All four come from one tangent of the half angle, w = tan(theta / 2) (np.tan costs a
     fraction of np.sin plus np.cos): sin = 2 w / (1 + w^2), 1 - cos = w sin (no cancellation
     near 0), and the lengths are l sin(theta) / theta and w times that (no division by kappa,
     exact through kappa = 0). Shapes broadcast; every result has the shape of ``theta * length``.
+    ``inverse``, 1 / theta where theta > 0, replaces the division by theta.
     """
     w = np.multiply(theta, 0.5)
     np.tan(w, out=w)
@@ -138,8 +146,11 @@ def _bend_terms(theta: np.ndarray, length: np.ndarray) -> Tuple[np.ndarray, ...]
     np.divide(w, st, out=st)
     st *= 2.0
     vers = np.multiply(w, st)
-    with np.errstate(divide='ignore', invalid='ignore'):     # 0 / 0 is replaced just below
-        axial = np.divide(st, theta)
+    if inverse is not None:
+        axial = np.multiply(st, inverse)
+    else:
+        with np.errstate(divide='ignore', invalid='ignore'):  # 0 / 0 is replaced just below
+            axial = np.divide(st, theta)
     if theta.size and not theta.min() >= _SINC_ONE:        # one reduction for bent samples
         small = np.abs(theta) < _SINC_ONE
         axial[small] = 1.0
@@ -300,7 +311,7 @@ class FrameWriter:
     def write(self, samples: slice, bends: Bends) -> None:
         """Compute the frames of the samples ``samples`` (flat indices), bends of shape (n, B)."""
         ends = self._ends[..., samples]
-        terms = _bend_terms(bends.theta, bends.arc_length)
+        terms = _bend_terms(bends.theta, bends.arc_length, bends.inverse)
         if self._n > 1 and ends.shape[-1] < _MATMUL_BELOW:
             arcs = np.zeros((4, 4) + bends.theta.shape)
             _write_arc(arcs, bends.cos_phi, bends.sin_phi, terms)
