@@ -18,11 +18,13 @@ wall time. Nothing commands the suite: it is at rest, drives enabled and holding
 
 Reported per process: % of one core and the ratio to the empty node; per layout the total,
 its ratio and ``goal_met`` (total under ``GOAL`` % of one core, the issue's goal).
-``--executors`` also runs the layouts with every node process on a chosen executor
-(``single_threaded``: rclpy's SingleThreadedExecutor; ``events``: rclpy's EventsExecutor;
-``bringup``: one thread per node, each on that executor) through this file's ``--run``
-mode, which runs the node's own classes through :func:`cdsm_ros.ros.runtime.run` as the
-executable's ``main`` does; ``default`` is the executables as installed.
+``--executors`` also runs the layouts on a chosen executor (``single_threaded``: rclpy's
+SingleThreadedExecutor; ``events``: rclpy's EventsExecutor), through this file's ``--run``
+mode, which runs the node classes through :func:`cdsm_ros.ros.runtime.run` as the
+executables' ``main`` do: in ``separate``, every node process on it (a node that cannot run
+on it is reported under ``failed``, with its last output line); in ``bringup``, one thread
+per node, each on it unless the node's class names its own executor
+(:func:`cdsm_ros.ros.runtime.node_executor`). ``default`` is the executables as installed.
 
 Run: ``.venv/bin/python bench/bench_idle.py [--seconds S] [--layouts separate bringup]
 [--executors default events single_threaded]``. Prints one JSON object.

@@ -160,12 +160,13 @@ def node_executor(node: Union[Node, type, None],
     A node class may name its executor with an ``EXECUTOR`` attribute (the runtime knows no
     node class): ``rclpy.experimental.EventsExecutor`` for a node that wakes at an input's
     rate, where the SingleThreadedExecutor's wait-set rebuild in Python on every wake is
-    most of its cost at rest (the kinematics node at 100 Hz ``cable_lengths``: 7.6 % of a
-    core on SingleThreadedExecutor, 3.5 % on EventsExecutor; ``bench/bench_idle.py``).
-    Rclpy 7.1's EventsExecutor has no guard conditions and does not await coroutine
-    callbacks (a node with either names the SingleThreadedExecutor), and its ``spin()``
-    busy-loops on a whole core (rclpy 7.1.5): the runtime only calls ``spin_once`` with a
-    timeout (:func:`spin_until`, :class:`NodeThreadsExecutor`). Otherwise: ``default``.
+    most of its cost at rest (the kinematics node at 100 Hz ``cable_lengths``: 6.0 % of a
+    core on SingleThreadedExecutor, 2.9 % on EventsExecutor; ``bench/bench_idle.py``).
+    The EventsExecutor of the pinned rclpy (ros-jazzy-rclpy 7.1.6) has no guard conditions
+    and does not await coroutine callbacks (a node with either names the
+    SingleThreadedExecutor), and its ``spin()`` busy-loops on a whole core: the runtime only
+    calls ``spin_once`` with a timeout (:func:`spin_until`, :class:`NodeThreadsExecutor`).
+    Otherwise: ``default``.
 
     Parameters
     ----------

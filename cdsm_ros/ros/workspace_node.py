@@ -135,9 +135,9 @@ class WorkspaceNode(Node):
     """
 
     #: Its executor (:func:`~cdsm_ros.ros.runtime.node_executor`): ``~/compute`` awaits a
-    #: future and the worker wakes the node through a guard condition, neither of which
-    #: rclpy 7.1's EventsExecutor has ('Guard conditions not supported'). At rest the node
-    #: has nothing to wake for (no timer; ``/parameter_events`` only on a change).
+    #: future and the worker wakes the node through a guard condition, neither of which the
+    #: pinned rclpy's EventsExecutor has ('Guard conditions not supported'). At rest the
+    #: node has nothing to wake for (no timer; ``/parameter_events`` only on a change).
     EXECUTOR = SingleThreadedExecutor
 
     def __init__(self, **kwargs) -> None:
