@@ -247,6 +247,11 @@ def arc_transform(curvature, bending_plane, arc_length) -> np.ndarray:
     return out.transpose(2, 0, 1).reshape(shape + (4, 4))
 
 
+def _per_pose(x: np.ndarray) -> np.ndarray:
+    """View (n, B) as (B, n, 1): one value per section, broadcast over its poses."""
+    return x.T[..., None]
+
+
 def _write_backbone(out: np.ndarray, ends: np.ndarray, bends: Bends, samples: int) -> None:
     """Write the poses of a block, out (4, 4, B, 1 + n * samples), base first, zero in row 3.
 
@@ -254,27 +259,48 @@ def _write_backbone(out: np.ndarray, ends: np.ndarray, bends: Bends, samples: in
     """
     n, count = ends.shape[0], out.shape[2]
     fractions = np.arange(1, samples + 1) / samples
-
-    def per_pose(x: np.ndarray) -> np.ndarray:     # (n, B) -> (B, n, 1): over the samples
-        return x.T[..., None]
-    terms = _bend_terms(per_pose(bends.theta) * fractions,
-                        per_pose(bends.arc_length) * fractions)
+    terms = _bend_terms(_per_pose(bends.theta) * fractions,
+                        _per_pose(bends.arc_length) * fractions)
     out[:, :, :, 0] = _EYE[:, :, None]
     # Each section's poses start from the end of the section below (the base for the first).
     prev = np.empty((3, 4, count, n, 1))
     prev[:, :, :, 0, 0] = _EYE[:3, :, None]
     prev[:, :, :, 1:, 0] = ends[:-1, :3].transpose(1, 2, 3, 0)
     poses = out[..., 1:].reshape(4, 4, count, n, samples)   # a view: splits the last axis
-    if count < _MATMUL_BELOW:
-        arcs = np.zeros(poses.shape)
-        _write_arc(arcs, per_pose(bends.cos_phi), per_pose(bends.sin_phi), terms)
-        full = np.empty((4, 4, count, n, 1))
-        full[:3] = prev
-        full[3] = _EYE[3, :, None, None, None]
-        np.matmul(full.transpose(2, 3, 4, 0, 1), arcs.transpose(2, 3, 4, 0, 1),
-                  out=poses.transpose(2, 3, 4, 0, 1))
+    _write_composed(poses, prev, _per_pose(bends.cos_phi), _per_pose(bends.sin_phi), terms)
+
+
+def _write_few(ends: np.ndarray, path: Optional[np.ndarray], bends: Bends,
+               samples: int) -> None:
+    """Write a small block by whole 4x4 products (fewer numpy calls than the entrywise way).
+
+    The arcs of every backbone pose are computed at once (the last of each section is the
+    section's own arc), the section ends chain by np.matmul, and each pose is the end of
+    the section below times its arc. ``ends`` (n, 4, 4, B), ``path`` (4, 4, B, 1 + n *
+    samples) or None (then ``samples`` is 1: the arcs are the sections').
+    """
+    n, count = ends.shape[0], ends.shape[-1]
+    theta, length = bends.theta[..., None], bends.arc_length[..., None]     # (n, B, 1)
+    inverse = None if bends.inverse is None else bends.inverse[..., None]
+    if samples > 1:
+        fractions = np.arange(1, samples + 1) / samples
+        theta, length, inverse = theta * fractions, length * fractions, None
+    arcs = np.zeros((4, 4, n, count, samples))
+    _write_arc(arcs, bends.cos_phi[..., None], bends.sin_phi[..., None],
+               _bend_terms(theta, length, inverse))
+    local = arcs.transpose(2, 3, 4, 0, 1)                       # (n, B, samples, 4, 4)
+    chained = ends.transpose(0, 3, 1, 2)                        # (n, B, 4, 4) views
+    chained[0] = local[0, :, -1]
+    for k in range(1, n):  # a loop over sections, never over samples
+        np.matmul(chained[k - 1], local[k, :, -1], out=chained[k])
+    if path is None:
         return
-    _write_composed(poses, prev, per_pose(bends.cos_phi), per_pose(bends.sin_phi), terms)
+    path[:, :, :, 0] = _EYE[:, :, None]
+    prev = np.empty((n, count, 1, 4, 4))
+    prev[0] = _EYE
+    prev[1:, :, 0] = chained[:-1]
+    poses = path[..., 1:].reshape(4, 4, count, n, samples)     # a view: splits the last axis
+    np.matmul(prev, local, out=poses.transpose(3, 2, 4, 0, 1))
 
 
 class FrameWriter:
@@ -311,22 +337,17 @@ class FrameWriter:
     def write(self, samples: slice, bends: Bends) -> None:
         """Compute the frames of the samples ``samples`` (flat indices), bends of shape (n, B)."""
         ends = self._ends[..., samples]
+        path = None if self._path is None else self._path[:, :, samples]
+        if ends.shape[-1] < _MATMUL_BELOW and (self._n > 1 or path is not None):
+            _write_few(ends, path, bends, self._samples or 1)
+            return
         terms = _bend_terms(bends.theta, bends.arc_length, bends.inverse)
-        if self._n > 1 and ends.shape[-1] < _MATMUL_BELOW:
-            arcs = np.zeros((4, 4) + bends.theta.shape)
-            _write_arc(arcs, bends.cos_phi, bends.sin_phi, terms)
-            local = arcs.transpose(2, 3, 0, 1)             # (n, B, 4, 4) views
-            chained = ends.transpose(0, 3, 1, 2)
-            chained[0] = local[0]
-            for k in range(1, self._n):  # a loop over sections, never over samples
-                np.matmul(chained[k - 1], local[k], out=chained[k])
-        else:
-            _write_arc(ends[0], bends.cos_phi[0], bends.sin_phi[0], [t[0] for t in terms])
-            for k in range(1, self._n):
-                _write_composed(ends[k], ends[k - 1], bends.cos_phi[k], bends.sin_phi[k],
-                                [t[k] for t in terms])
-        if self._path is not None and self._samples is not None:
-            _write_backbone(self._path[:, :, samples], ends, bends, self._samples)
+        _write_arc(ends[0], bends.cos_phi[0], bends.sin_phi[0], [t[0] for t in terms])
+        for k in range(1, self._n):  # a loop over sections, never over samples
+            _write_composed(ends[k], ends[k - 1], bends.cos_phi[k], bends.sin_phi[k],
+                            [t[k] for t in terms])
+        if path is not None and self._samples is not None:
+            _write_backbone(path, ends, bends, self._samples)
 
     def result(self) -> Tuple[np.ndarray, Optional[np.ndarray]]:
         """Return the section ends and the backbone (None when not asked for).
