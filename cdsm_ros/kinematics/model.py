@@ -107,6 +107,12 @@ class RobotModel:
         backbone : bool
             Also sample the backbone (``backbone_samples`` poses per section).
 
+        Returns
+        -------
+        ForwardResult
+            Its transforms are views of entry-first arrays, not C-contiguous for batches
+            (see :meth:`~cdsm_ros.kinematics.pcc.FrameWriter.result`).
+
         Raises
         ------
         ValueError
