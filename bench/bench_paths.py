@@ -8,12 +8,14 @@ command path
     actuator node -> the control loop's Set_Input_Pos frames, seen by a *sniffer*: a second
     python-can bus on the actuator's ``virtual`` channel, in the actuator's process (the
     virtual bus is in-process only). Every command carries a unique position for motor 1 (a
-    ramp), so each frame names the command it carries. Reported per command rate: the rate
-    published and the rate carried by frames, commands *superseded* (accepted, but replaced
-    by a newer one before the control loop sent them: expected above the control rate),
-    commands *lost* (published, never seen by the actuator), and the latency from the publish
-    call to the first frame carrying the command (the frame's ``timestamp``: the virtual
-    bus's send time), p50 and p99.
+    ramp), so each frame names the command it carries; the actuator's process also notes when
+    its callback got each command. Reported per command rate: the rate published and the rate
+    carried by frames, commands *superseded* (seen by the actuator, but replaced by a newer
+    one before a frame carried them: expected above the control rate), commands *lost*
+    (published, never seen by the actuator), their sum *no_frame*, and the latency from the
+    publish call to the first frame carrying the command (the frame's ``timestamp``: the
+    virtual bus's send time), p50 and p99, split at the callback (DDS and the executor, then
+    the node and the control loop).
 sensing path
     encoder frames of the simulated drives -> ``motor_states``/``cable_lengths`` (actuator)
     -> ``tip_pose`` (kinematics node, its own process). The probe matches each
@@ -21,26 +23,37 @@ sensing path
     and each ``tip_pose`` to its ``motor_states`` (the same stamp). Reported: the rate of
     ``tip_pose``, encoder samples never published (*lost*), ``motor_states`` without a
     ``tip_pose``, and the latency from the newest frame's send to the probe's receipt of
-    ``motor_states``, ``cable_lengths`` and ``tip_pose``, p50 and p99.
+    ``motor_states`` and ``tip_pose`` (and ``cable_lengths`` with ``--stages``: the probe
+    then reads it too, which delays the kinematics node's copy), p50 and p99.
 relay baseline
     a bare rclpy node in a process of its own (JointState in, PoseStamped out, the stamp
     copied) under ``SingleThreadedExecutor`` and ``EventsExecutor``; latency from the
     probe's publish to its receipt of the answer. Ratios against it are from the same run.
+    ``kin``: the kinematics node alone as such a relay (``cable_lengths`` in, ``tip_pose``
+    out), the sensing path's last stage.
 
-Configurations: 3 motors / 1 section (control and encoder rate 500 Hz), 9 motors / 3
-sections (200 Hz), two 3-motor suites in namespaces ``arm1``/``arm2`` (each its own
-processes and CAN channel). Goals (``goal_met`` with the numbers): 500 Hz with 3 motors and
-200 Hz with 9 motors with no lost or superseded command and no lost feedback; p50 of each
-path within 3x the relay's (EventsExecutor). The probe (publisher thread and an
-EventsExecutor) is the same instrument for every figure.
+Configurations: 3 motors / 1 section (control and encoder rate 500 Hz; ``m3``), 9 motors / 3
+sections (200 Hz; ``m9``), two 3-motor suites in namespaces ``arm1``/``arm2`` (each its own
+processes and CAN channel; ``two``), and ``trial``: ``cdsm trial --record`` (its own process)
+playing ``config/trials/circle.yaml`` at 500 Hz on an ``m3`` suite, with the actuator's
+control periods meanwhile. Goals (``goals``: ``goal_met`` and one line per configuration in
+``verdicts``, with the numbers): 500 Hz with 3 motors and 200 Hz with 9 motors with no lost
+or superseded command and no lost feedback; p50 of each path within 3x the relay's
+(EventsExecutor); control period p99 within 1.5 nominal while the trial plays. The probe
+(publisher thread and an EventsExecutor, spun with ``spin_once``: its ``spin()`` busy-loops
+in rclpy 7.1) is the same instrument for every figure. Each window's first 0.3 s are not
+counted. The CPU seconds of each thread of the actuator's process are reported per window;
+``--profile DIR`` writes a cProfile of every host thread (slower: figures then not
+comparable).
 
 Bus-load budget (worst-case stuffing, 135 bits per 8-byte frame, 1 Mbit/s,
 ``actuation.max_bus_load`` 0.5): 3 motors x (500 + 500 + 10) Hz = 40.9 %; 9 x (200 + 200 +
 10) Hz = 49.8 %; 9 x 250 Hz would be 62 %, 3 x 1000 Hz 81 %: refused.
 
-Run: ``.venv/bin/python bench/bench_paths.py [--seconds S] [--only relay,m3,m9,two]
-[--rates 100,500,1000] [--executors events,single] [--layout processes|threads]``. Prints one
-JSON (``--output FILE`` also writes it).
+Run: ``.venv/bin/python bench/bench_paths.py [--seconds S] [--only relay,kin,m3,m9,two,trial]
+[--rates 100,500,1000] [--executors events,single] [--layout processes|threads] [--stages]
+[--profile DIR]`` (the default, every subset, about two minutes). Prints one JSON
+(``--output FILE`` also writes it).
 """
 
 from __future__ import annotations
@@ -276,12 +289,14 @@ def _host(args) -> int:
             from cdsm_ros.ros.actuator_node import ActuatorNode
             from rclpy.parameter import Parameter
             arrivals = record_arrivals(ActuatorNode)
-            sniffer = Sniffer(params['actuation.channel'])
             node = ActuatorNode(context=context, namespace=args.namespace,
                                 parameter_overrides=[Parameter(k, value=v) for k, v in
                                                      actuation_params(params).items()])
             nodes.append(node)
             actuators.append(node)
+            # Last on the channel: the virtual bus copies each frame to its buses in the
+            # order they opened, so the sniffer delays no frame to the drives or the host.
+            sniffer = Sniffer(params['actuation.channel'])
         if args.role in ('kinematics', 'suite'):
             from cdsm_ros.ros.kinematics_node import KinematicsNode
             from rclpy.parameter import Parameter
@@ -969,6 +984,7 @@ def goals(result: Dict[str, Any]) -> Dict[str, Any]:
     relay = result.get('relay', {}).get('events')
     relay_p50 = relay['latency']['p50_us'] if relay else None
     out: Dict[str, Any] = {'relay_events_p50_us': relay_p50, 'ratio_limit': GOAL_RATIO}
+    verdicts: List[str] = []
     for name, config in result.get('configs', {}).items():
         for layout_exec, suites in config.items():
             for ns, suite in suites.items():
@@ -1003,7 +1019,30 @@ def goals(result: Dict[str, Any]) -> Dict[str, Any]:
                 entry['goal_met'] = bool(entry['sustained_no_loss']
                                          and entry.get('p50_within_3x_relay', False))
                 out[key] = entry
+                verdicts.append(_verdict(key, entry))
+    for kind, trial in result.get('trial', {}).items():
+        control = trial['control_period'] or {}
+        verdicts.append(
+            f'trial/{kind} at {trial["rate_hz"]:g} Hz: control period p99 '
+            f'{control.get("p99_over_nominal")} x nominal (<= 1.5): '
+            + ('met' if trial['control_p99_within_1.5x'] else 'MISSED'))
+    out['verdicts'] = verdicts
     return out
+
+
+def _verdict(key: str, entry: Dict[str, Any]) -> str:
+    """One line per configuration: each goal, its numbers, met or MISSED."""
+    def mark(ok: bool) -> str:
+        return 'met' if ok else 'MISSED'
+    parts = [f'{key} at {entry["rate_hz"]:g} Hz: commands without a frame '
+             f'{entry["commands_no_frame"]}, encoder samples lost '
+             f'{entry["encoder_samples_lost"]}, states without a tip pose '
+             f'{entry["motor_states_without_tip_pose"]}: {mark(entry["sustained_no_loss"])}']
+    for path in ('command', 'sensing'):
+        ratio = entry.get(f'{path}_over_relay')
+        parts.append(f'{path} p50 {entry[f"{path}_p50_us"]} us = {ratio} x relay (<= '
+                     f'{GOAL_RATIO:g}): {mark(ratio is not None and ratio <= GOAL_RATIO)}')
+    return '; '.join(parts)
 
 
 def main(argv=None) -> dict:

@@ -214,7 +214,8 @@ def test_spec_lookups():
     with pytest.raises(KeyError, match='not a parameter of actuation'):
         ACTUATION.full('bitrat')
     assert ACTUATION['actuation.control_rate'].text == \
-        'setpoint send and state publish rate [Hz]'
+        'control loop rate (safety checks; setpoints per second on average: commands go out ' \
+        'at once within it) [Hz]'
     defaults = ROBOT.defaults()
     defaults['robot.cable_offset'].append(1.0)        # a copy: the table stays as it is
     assert ROBOT['robot.cable_offset'].default == (0.02,)

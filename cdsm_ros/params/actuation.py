@@ -30,8 +30,9 @@ ACTUATION = Spec('actuation', 'actuation.', [
     Param('actuation.enable_on_start', 'bool', True,
           'activate enables the drives (closed loop; false: activate leaves them idle '
           'until ~/enable)', read_only=True),
-    Param('actuation.control_rate', 'float', 100.0, 'setpoint send and state publish rate',
-          'Hz', 0.1, 1000.0, read_only=True),
+    Param('actuation.control_rate', 'float', 100.0,
+          'control loop rate (safety checks; setpoints per second on average: commands go '
+          'out at once within it)', 'Hz', 0.1, 1000.0, read_only=True),
     Param('actuation.feedback_timeout', 'float', 0.5,
           'a motor without an encoder frame for longer is stale, and the robot goes safe; '
           'at least two periods of encoder_rate', 's', 0.001, 60.0, read_only=True),
@@ -59,7 +60,8 @@ ACTUATION = Spec('actuation', 'actuation.', [
           "highest allowed motor angle, absolute (the drive's encoder frame)", 'rad',
           read_only=True, length=PER_MOTOR),
     Param('actuation.encoder_rate', 'float', 100.0,
-          'cyclic encoder feedback rate of each drive (bus-load budget, simulator)', 'Hz',
+          'cyclic encoder feedback rate of each drive (bus-load budget, simulator; '
+          'motor_states and cable_lengths follow it)', 'Hz',
           0.1, 1000.0, read_only=True),
     Param('actuation.heartbeat_rate', 'float', 10.0,
           'cyclic heartbeat rate of each drive (bus-load budget, simulator)', 'Hz',

@@ -74,6 +74,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -144,6 +145,12 @@ class ActuatorNode(LifecycleNode):
     MotorBusError (RuntimeError)
         (``autostart``) The CAN interface cannot be opened.
     """
+
+    #: The executor the node runs on (:func:`cdsm_ros.ros.runtime.node_executor`): rclpy's
+    #: EventsExecutor hands a command to its callback in about half the time of the
+    #: SingleThreadedExecutor and keeps up with 1 kHz commands (bench/bench_paths.py). The node
+    #: has no guard condition and no coroutine callback, which it lacks.
+    EXECUTOR = EventsExecutor
 
     def __init__(self, node_name: str = 'actuator_node', **kwargs):
         super().__init__(node_name, **kwargs)
