@@ -109,9 +109,14 @@ def test_record_refusals(capsys, tmp_path):
 
 
 def test_record_ctrl_c_closes_the_bag(ros, tmp_path):
+    from rclpy.qos import DurabilityPolicy, QoSProfile
     from sensor_msgs.msg import JointState
     probe = ros.node('probe')
-    pub = probe.create_publisher(JointState, 'cable_lengths', 10)
+    # Transient-local (the recorder then subscribes so too): a message published between the
+    # publisher seeing the subscription and the subscription seeing the publisher is kept
+    # for it, not lost to discovery (the CI run that lost one).
+    pub = probe.create_publisher(JointState, 'cable_lengths', QoSProfile(
+        depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     out = tmp_path / 'rec'
     proc = subprocess.Popen([sys.executable, '-m', 'cdsm_ros.cli', 'record', '-o', str(out),
                              'cable_lengths'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
