@@ -34,26 +34,26 @@ relay baseline
 
 Configurations: 3 motors / 1 section (control and encoder rate 500 Hz; ``m3``), 9 motors / 3
 sections (200 Hz; ``m9``), two 3-motor suites in namespaces ``arm1``/``arm2`` (each its own
-processes and CAN channel; ``two``), and ``trial``: ``cdsm trial --record`` (its own process)
-playing ``config/trials/circle.yaml`` at 500 Hz on an ``m3`` suite, with the actuator's
-control periods meanwhile. Goals (``goals``: ``goal_met`` and one line per configuration in
-``verdicts``, with the numbers): 500 Hz with 3 motors and 200 Hz with 9 motors with no lost
-or superseded command and no lost feedback; p50 of each path within 3x the relay's
-(EventsExecutor); control period p99 within 1.5 nominal while the trial plays. The probe
-(publisher thread and an EventsExecutor, spun with ``spin_once``: its ``spin()`` busy-loops
-in rclpy 7.1) is the same instrument for every figure. Each window's first 0.3 s are not
-counted. The CPU seconds of each thread of the actuator's process are reported per window;
-``--profile DIR`` writes a cProfile of every host thread (slower: figures then not
-comparable).
+processes and CAN channel; ``two`` at 500 Hz, ``two200`` at 200 Hz), and ``trial``: ``cdsm
+trial --record`` (its own process) playing ``config/trials/circle.yaml`` at 500 Hz on an
+``m3`` suite, with the actuator's control periods meanwhile. Goals (``goals``: ``goal_met``
+and one line per configuration in ``verdicts``, with the numbers): 500 Hz with 3 motors and
+200 Hz with 9 motors with no lost or superseded command and no lost feedback; p50 of each
+path within 3x the relay's (EventsExecutor); control period p99 within 1.5 nominal while the
+trial plays. The probe (publisher thread and an EventsExecutor, spun with ``spin_once``: its
+``spin()`` busy-loops in rclpy 7.1) is the same instrument for every figure. Each window's
+first 0.3 s are not counted. The CPU seconds of each thread of the actuator's process are
+reported per window, and each process's CPU share per configuration; ``--profile DIR``
+writes a cProfile of every host thread (slower: figures then not comparable).
 
 Bus-load budget (worst-case stuffing, 135 bits per 8-byte frame, 1 Mbit/s,
 ``actuation.max_bus_load`` 0.5): 3 motors x (500 + 500 + 10) Hz = 40.9 %; 9 x (200 + 200 +
 10) Hz = 49.8 %; 9 x 250 Hz would be 62 %, 3 x 1000 Hz 81 %: refused.
 
-Run: ``.venv/bin/python bench/bench_paths.py [--seconds S] [--only relay,kin,m3,m9,two,trial]
-[--rates 100,500,1000] [--executors events,single] [--layout processes|threads] [--stages]
-[--profile DIR]`` (the default, every subset, about two minutes). Prints one JSON
-(``--output FILE`` also writes it).
+Run: ``.venv/bin/python bench/bench_paths.py [--seconds S] [--only
+relay,kin,m3,m9,two,two200,trial] [--rates 100,500,1000] [--executors events,single]
+[--layout processes|threads] [--stages] [--profile DIR]`` (the default, every subset, about
+two minutes). Prints one JSON (``--output FILE`` also writes it).
 """
 
 from __future__ import annotations
@@ -93,6 +93,7 @@ CONFIGS = {
     'm3': {'motors': 3, 'rate': 500.0, 'suites': 1},
     'm9': {'motors': 9, 'rate': 200.0, 'suites': 1},
     'two': {'motors': 3, 'rate': 500.0, 'suites': 2},
+    'two200': {'motors': 3, 'rate': 200.0, 'suites': 2},
 }
 ROLES = ('relay', 'actuator', 'kinematics', 'suite')
 TRIAL = Path(__file__).resolve().parent.parent / 'config' / 'trials' / 'circle.yaml'
@@ -309,6 +310,7 @@ def _host(args) -> int:
             executor.add_node(node)
             executors.append(Spinner(executor, node.get_name()))
         _say({'ready': True, 'pid': os.getpid()})
+        started = (time.monotonic(), time.process_time())
         marks = [0] * len(actuators)
         for line in sys.stdin:
             what = line.strip()
@@ -323,7 +325,11 @@ def _host(args) -> int:
                     for a, mark in zip(actuators, marks)]})
             elif what == 'stop':
                 break
-        out: Dict[str, Any] = {'actuators': [_actuator_stats(a) for a in actuators]}
+        out: Dict[str, Any] = {
+            'actuators': [_actuator_stats(a) for a in actuators],
+            # The whole process while serving (all its threads, DDS's included).
+            'cpu_fraction_of_core': round((time.process_time() - started[1])
+                                          / (time.monotonic() - started[0]), 3)}
         for spinner in executors:
             spinner.stop()
         executors = []
@@ -819,11 +825,15 @@ class Suite:
         return self.actuator.ask('stats', 'stats')['stats'][0]
 
     def stop(self) -> Dict[str, Any]:
+        """Stop the hosts; return the actuator's data, with each host's CPU share."""
         out: Dict[str, Any] = {}
+        cpu = {}
         for host in self.hosts:
             data = host.stop()
+            cpu[host.role] = data.get('cpu_fraction_of_core')
             if host is self.actuator:
                 out = data
+        out['process_cpu_fraction_of_core'] = cpu
         return out
 
     def kill(self) -> None:
@@ -975,6 +985,8 @@ def suite_figures(raw: Dict[str, Any], suites: List[Suite], probe: Probe) -> Dic
             'encoder_rate_hz': suite.rate, 'windows': windows,
             'control_period': period_figures(data.get('control_periods', [[]])[0],
                                              suite.rate),
+            # Each process over its whole life (all windows): what the suite asks of the CPU.
+            'process_cpu_fraction_of_core': data.get('process_cpu_fraction_of_core'),
         }
     return out
 
@@ -1049,14 +1061,16 @@ def main(argv=None) -> dict:
     """Run the benchmark (or, with ``--role``, one of its host processes)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=3.0, help='length of each window')
-    parser.add_argument('--only', default='relay,kin,m3,m9,two,trial',
+    parser.add_argument('--only', default='relay,kin,m3,m9,two,two200,trial',
                         help='subset: relay, kin (the kinematics node as a relay), m3 (3 '
-                             'motors), m9 (9 motors), two (2 suites), trial (the control '
-                             'loop while cdsm trial --record plays)')
+                             'motors), m9 (9 motors), two (2 suites, 500 Hz), two200 (2 '
+                             'suites, 200 Hz), trial (the control loop while cdsm trial '
+                             '--record plays)')
     parser.add_argument('--rates', default='100,500,1000',
                         help='command rates [Hz]; each suite adds its own control rate')
     parser.add_argument('--executors', default='events,single',
-                        help='host executors for m3 (the others use the first)')
+                        help='host executors for m3 (the others use the first; every rate '
+                             'for the first, the control rate for the others)')
     parser.add_argument('--layout', default='processes', choices=('processes', 'threads'))
     parser.add_argument('--trial', default=str(TRIAL),
                         help='trial of the "trial" subset (cdsm trial --record, 500 Hz)')
@@ -1114,7 +1128,7 @@ def main(argv=None) -> dict:
             result['kinematics_relay'] = {
                 kind: run_kinematics_relay(probe, kind, env, args.relay_rate, args.seconds)
                 for kind in ('single', 'events')}
-        for name in ('m3', 'm9', 'two'):
+        for name in CONFIGS:
             if name not in only:
                 continue
             config = CONFIGS[name]
@@ -1124,11 +1138,12 @@ def main(argv=None) -> dict:
                 suites = [Suite(config['motors'], config['rate'], kind, args.layout, env, ns)
                           for ns in spaces]
                 try:
+                    # Every rate for the first executor; the others at the control rate.
                     cmd_rates = sorted(set(rates) | {config['rate']})
-                    if name == 'two':
+                    if config['suites'] > 1 or kind != executors[0]:
                         cmd_rates = [config['rate']]
                     raw = run_suites(probe, suites, cmd_rates, args.seconds,
-                                     length_window=name == 'm3')
+                                     length_window=name == 'm3' and kind == executors[0])
                     result['configs'][name][f'{args.layout}/{kind}'] = suite_figures(
                         raw, suites, probe)
                 finally:
@@ -1140,6 +1155,8 @@ def main(argv=None) -> dict:
     finally:
         probe.close()
         rclpy.try_shutdown(context=context)
+    result['probe_cpu_fraction_of_core'] = round(
+        time.process_time() / max(time.monotonic() - started, 1e-9), 3)
     result['goals'] = goals(result)
     result['load_average_1min_after'] = round(os.getloadavg()[0], 2)
     result['wall_seconds'] = round(time.monotonic() - started, 1)
