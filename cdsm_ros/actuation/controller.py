@@ -54,8 +54,8 @@ PERIOD_WINDOW = 1000
 #: higher control rate, 60 s of it).
 PERIOD_HISTORY = 6000
 #: Setpoints that may go out back to back (the token bucket's depth; the average stays at
-#: the control rate): commands at the control rate that bunch after a delay of up to three
-#: periods are all sent.
+#: the control rate): commands at the control rate that bunch after a delay of a few periods
+#: are all sent (a simulation of jittered arrivals lost none with 4, some with 2 or 3).
 SETPOINT_BURST = 4
 
 

@@ -148,8 +148,9 @@ class ActuatorNode(LifecycleNode):
 
     #: The executor the node runs on (:func:`cdsm_ros.ros.runtime.node_executor`): rclpy's
     #: EventsExecutor hands a command to its callback in about half the time of the
-    #: SingleThreadedExecutor and keeps up with 1 kHz commands (bench/bench_paths.py). The node
-    #: has no guard condition and no coroutine callback, which it lacks.
+    #: SingleThreadedExecutor, with less CPU, and keeps up with 1 kHz commands
+    #: (bench/bench_paths.py). Rclpy 7.1's EventsExecutor has no guard conditions and does not
+    #: await coroutine callbacks: this node uses neither.
     EXECUTOR = EventsExecutor
 
     def __init__(self, node_name: str = 'actuator_node', **kwargs):
