@@ -10,14 +10,19 @@ The suite is started as a new user starts it, with the default params file
 - ``baseline``: a process that only spins an empty rclpy node on a SingleThreadedExecutor.
 
 Each layout runs alone, in a private ``ROS_DOMAIN_ID`` with
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Once it is up (a probe node got a ``tip_pose``
-and the workspace's start-up cloud, or saw the empty node) the probe leaves, the suite is
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a namespace of its own. Once it is up (a
+probe node got a ``tip_pose`` and the workspace's start-up cloud, or saw the empty node, and
+no process has a child left: the start-up computation's worker) the probe leaves, the suite is
 left alone for ``--settle`` s, then the CPU time of each process (utime + stime of all its
 threads and of its children, from ``/proc/<pid>/stat``) is taken over ``--seconds`` s of
 wall time. Nothing commands the suite: it is at rest, drives enabled and holding.
 
 Reported per process: % of one core and the ratio to the empty node; per layout the total,
-its ratio and ``goal_met`` (total under ``GOAL`` % of one core, the issue's goal).
+its ratio and ``goal_met`` (total under ``GOAL`` % of one core, the issue's goal), and
+``reference_loop_ms``, the CPU time of a fixed Python loop run during the window: on a
+shared virtual machine the same work costs up to 1.7x more CPU from one minute to the next,
+and the idle % with it. ``--repeats N`` runs every layout N times, interleaved, and reports
+the medians (``total_runs``: each run's total).
 ``--executors`` also runs the layouts on a chosen executor (``single_threaded``: rclpy's
 SingleThreadedExecutor; ``events``: rclpy's EventsExecutor), through this file's ``--run``
 mode, which runs the node classes through :func:`cdsm_ros.ros.runtime.run` as the
@@ -26,8 +31,8 @@ on it is reported under ``failed``, with its last output line); in ``bringup``, 
 per node, each on it unless the node's class names its own executor
 (:func:`cdsm_ros.ros.runtime.node_executor`). ``default`` is the executables as installed.
 
-Run: ``.venv/bin/python bench/bench_idle.py [--seconds S] [--layouts separate bringup]
-[--executors default events single_threaded]``. Prints one JSON object.
+Run: ``.venv/bin/python bench/bench_idle.py [--seconds S] [--repeats N] [--layouts separate
+bringup] [--executors default events single_threaded]``. Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import os
 from pathlib import Path
 import random
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -67,6 +73,20 @@ UP_TIMEOUT = 90.0
 EXIT_TIMEOUT = 20.0
 
 _CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
+
+#: Seconds between two runs of :func:`reference_loop` during a window.
+REFERENCE_EVERY = 5.0
+
+
+def reference_loop() -> float:
+    """CPU time [s] of a fixed pure-Python loop: how fast the machine is right now.
+
+    On a shared virtual machine the same work takes up to 1.7x the CPU time from one minute
+    to the next (seen here); a layout's idle % moves with it, so each window reports this.
+    """
+    start = time.process_time()
+    sum(i * i for i in range(200_000))
+    return time.process_time() - start
 
 
 # --- the processes (``--run`` mode: a node process on a chosen executor) ------------------
@@ -118,15 +138,15 @@ def run_node(name: str, executor: str, args: List[str]) -> int:
     return runtime.run([node], args, command=name, executor_factory=factory)
 
 
-def command(name: str, executor: str) -> List[str]:
-    """Return the command line of one process of a layout."""
+def command(name: str, executor: str, namespace: str) -> List[str]:
+    """Return the command line of one process of a layout, its nodes in ``namespace``."""
     if executor == 'default' and name != 'empty_node':
         head = [str(EXECUTABLES / name)]
     else:
         chosen = 'single_threaded' if executor == 'default' else executor
         head = [sys.executable, str(Path(__file__).resolve()), '--run', name,
                 '--executor', chosen]
-    return [*head, '--ros-args', '--params-file', str(PARAMS)]
+    return [*head, '--ros-args', '--params-file', str(PARAMS), '-r', f'__ns:={namespace}']
 
 
 def cpu_seconds(pid: int) -> float:
@@ -136,8 +156,8 @@ def cpu_seconds(pid: int) -> float:
     return sum(int(f) for f in fields[11:15]) / _CLOCK_TICKS
 
 
-def _children_cpu(pid: int) -> float:
-    """CPU time of the living descendants of ``pid`` [s] (a workspace worker, if any)."""
+def _descendants(pid: int) -> List[int]:
+    """Return the living descendants of ``pid`` (a workspace worker, if any)."""
     parents = {}
     for entry in Path('/proc').iterdir():
         if entry.name.isdigit():
@@ -146,14 +166,22 @@ def _children_cpu(pid: int) -> float:
                     (entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
             except (OSError, IndexError, ValueError):
                 continue
-    total, frontier = 0.0, {pid}
+    found: List[int] = []
+    frontier = {pid}
     while frontier:
         frontier = {child for child, parent in parents.items() if parent in frontier}
-        for child in frontier:
-            try:
-                total += cpu_seconds(child)
-            except OSError:
-                pass
+        found.extend(frontier)
+    return found
+
+
+def _children_cpu(pid: int) -> float:
+    """CPU time of the living descendants of ``pid`` [s]."""
+    total = 0.0
+    for child in _descendants(pid):
+        try:
+            total += cpu_seconds(child)
+        except OSError:
+            pass
     return total
 
 
@@ -164,8 +192,13 @@ UP_SIGNS = {'actuator_node': 'tip_pose', 'kinematics_node': 'tip_pose',
             'empty_node': 'empty_node'}
 
 
-def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, timeout: float) -> None:
-    """Wait until every process is up (:data:`UP_SIGNS`) or has exited (it failed)."""
+def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, namespace: str,
+             timeout: float) -> None:
+    """Wait until every process is up (:data:`UP_SIGNS`) or has exited (it failed).
+
+    Up also means that no process has a child left (the workspace worker of
+    ``compute_on_start`` has exited).
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -180,14 +213,15 @@ def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, timeout: float) ->
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     seen = set()
-    probe.create_subscription(PoseStamped, 'tip_pose', lambda m: seen.add('tip_pose'), 1)
+    probe.create_subscription(PoseStamped, f'{namespace}/tip_pose',
+                              lambda m: seen.add('tip_pose'), 1)
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          reliability=ReliabilityPolicy.RELIABLE)
-    probe.create_subscription(PointCloud2, 'workspace/points',
+    probe.create_subscription(PointCloud2, f'{namespace}/workspace/points',
                               lambda m: seen.add('workspace/points'), latched)
 
     def up() -> bool:
-        if 'empty_node' in procs and 'empty_node' in probe.get_node_names():
+        if ('empty_node', namespace) in probe.get_node_names_and_namespaces():
             seen.add('empty_node')
         alive = {n for n, p in procs.items() if p.poll() is None}
         if alive != set(procs):
@@ -195,6 +229,8 @@ def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, timeout: float) ->
             pose = {'actuator_node', 'kinematics_node'}
             if not pose <= alive:
                 alive -= pose
+        if any(_descendants(procs[n].pid) for n in alive):
+            return False
         return {UP_SIGNS[n] for n in alive} <= seen
     deadline = time.monotonic() + timeout
     try:
@@ -216,6 +252,9 @@ def measure_layout(layout: str, executor: str, seconds: float, settle: float) ->
     """
     names = LAYOUTS[layout]
     domain = random.randint(30, 101)        # 0..101: ports clear of the ephemeral range
+    # A namespace of its own too: a test run that happens to share the domain cannot feed
+    # this suite, nor be mistaken for it.
+    namespace = f'/idle_bench_{random.getrandbits(32):08x}'
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain),
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'AMENT_PREFIX_PATH': sys.prefix,
            'RCUTILS_COLORIZED_OUTPUT': '0', 'PYTHONDONTWRITEBYTECODE': '1'}
@@ -225,10 +264,10 @@ def measure_layout(layout: str, executor: str, seconds: float, settle: float) ->
         for name in names:
             with open(Path(logs.name) / f'{name}.log', 'w') as log:
                 procs[name] = subprocess.Popen(
-                    command(name, executor), env=env, stdout=log, stderr=subprocess.STDOUT,
-                    start_new_session=True, cwd=HERE.parent)
+                    command(name, executor, namespace), env=env, stdout=log,
+                    stderr=subprocess.STDOUT, start_new_session=True, cwd=HERE.parent)
         try:
-            _wait_up(procs, domain, UP_TIMEOUT)
+            _wait_up(procs, domain, namespace, UP_TIMEOUT)
         except RuntimeError as exc:
             raise RuntimeError(f'{layout} ({executor}): {exc}; logs:\n' + _logs(logs.name))
         time.sleep(settle)
@@ -237,7 +276,10 @@ def measure_layout(layout: str, executor: str, seconds: float, settle: float) ->
         running = {n: p for n, p in procs.items() if n not in failed}
         start = {n: cpu_seconds(p.pid) + _children_cpu(p.pid) for n, p in running.items()}
         t0 = time.monotonic()
-        time.sleep(seconds)
+        reference = []
+        while time.monotonic() - t0 < seconds:
+            time.sleep(max(0.0, min(REFERENCE_EVERY, seconds - (time.monotonic() - t0))))
+            reference.append(reference_loop())
         wall = time.monotonic() - t0
         used = {n: cpu_seconds(p.pid) + _children_cpu(p.pid) - start[n]
                 for n, p in running.items()}
@@ -246,7 +288,8 @@ def measure_layout(layout: str, executor: str, seconds: float, settle: float) ->
         logs.cleanup()
     pct = {n: round(100.0 * used[n] / wall, 2) for n in running}
     got = {'executor': executor, 'processes': pct, 'total': round(sum(pct.values()), 2),
-           'exit_status': status, 'wall_s': round(wall, 2)}
+           'exit_status': status, 'wall_s': round(wall, 2),
+           'reference_loop_ms': round(1e3 * statistics.median(reference), 1)}
     if failed:
         got['failed'] = failed
     return got
@@ -277,6 +320,23 @@ def _stop(procs: Dict[str, subprocess.Popen]) -> Dict[str, Optional[int]]:
     return status
 
 
+def _summary(runs: List[dict], baseline: float) -> dict:
+    """One layout's result: the last run's details, the medians over ``runs``."""
+    got = dict(runs[-1])
+    got['processes'] = {n: round(statistics.median(r['processes'][n] for r in runs
+                                                   if n in r['processes']), 2)
+                        for n in got['processes']}
+    totals = [r['total'] for r in runs]
+    got['total'] = round(statistics.median(totals), 2)
+    if len(runs) > 1:
+        got['total_runs'] = totals
+        got['reference_loop_ms'] = [r['reference_loop_ms'] for r in runs]
+    got['ratio_to_baseline'] = {n: round(v / baseline, 1) for n, v in got['processes'].items()}
+    got['total_ratio_to_baseline'] = round(got['total'] / baseline, 1)
+    got['goal_met'] = got['total'] < GOAL and not any('failed' in r for r in runs)
+    return got
+
+
 def main(argv=None) -> dict:
     """Run the benchmark and print the JSON result."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -289,6 +349,8 @@ def main(argv=None) -> dict:
                         help='suite layouts to measure (the baseline always runs)')
     parser.add_argument('--executors', nargs='+', default=['default'],
                         choices=EXECUTOR_CHOICES, help='executor of the node processes')
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='runs of each layout, interleaved; the median is reported')
     parser.add_argument('--run', help=argparse.SUPPRESS)           # one process (internal)
     parser.add_argument('--executor', default='default', help=argparse.SUPPRESS)
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -299,16 +361,14 @@ def main(argv=None) -> dict:
 
     base = measure_layout('baseline', 'single_threaded', args.seconds, args.settle)
     baseline = max(base['total'], 100.0 / _CLOCK_TICKS / args.seconds)   # >= one tick
-    layouts = {}
-    for executor in args.executors:
-        for layout in args.layouts:
-            key = layout if executor == 'default' else f'{layout}/{executor}'
-            got = measure_layout(layout, executor, args.seconds, args.settle)
-            got['ratio_to_baseline'] = {n: round(v / baseline, 1)
-                                        for n, v in got['processes'].items()}
-            got['total_ratio_to_baseline'] = round(got['total'] / baseline, 1)
-            got['goal_met'] = got['total'] < GOAL and 'failed' not in got
-            layouts[key] = got
+    runs: Dict[str, List[dict]] = {}
+    for _ in range(max(1, args.repeats)):
+        for executor in args.executors:
+            for layout in args.layouts:
+                key = layout if executor == 'default' else f'{layout}/{executor}'
+                runs.setdefault(key, []).append(
+                    measure_layout(layout, executor, args.seconds, args.settle))
+    layouts = {key: _summary(got, baseline) for key, got in runs.items()}
     result = {
         'seconds': args.seconds, 'cpus': os.cpu_count(),
         'unit': '% of one core', 'goal_pct': GOAL,
