@@ -175,9 +175,14 @@ frames = st.one_of(
 @settings(max_examples=300, deadline=None)
 @given(st.integers(0, 63), frames)
 def test_round_trip(node, frame):
+    assert_round_trip(node, frame)
+
+
+def assert_round_trip(node, frame):
+    """Encode, decode: the node id, the frame's type and values, and the same bytes again."""
     msg = encode(node, frame)
     got_node, got = decode(msg)
-    assert got_node == node
+    assert got_node == node and type(got) is type(frame)
     if isinstance(frame, SetInputPos):
         # feed-forwards are quantised to 0.001 turns/s and 0.001 Nm
         assert got.position == pytest.approx(frame.position, rel=1e-6, abs=1e-6)
@@ -187,6 +192,7 @@ def test_round_trip(node, frame):
         assert close(got, frame), (got, frame)
     # Decoded values encode to the very same bytes (no drift through the turns conversion).
     assert bytes(encode(node, got).data) == bytes(msg.data)
+    return msg
 
 
 @settings(max_examples=500, deadline=None)
@@ -230,14 +236,5 @@ def test_every_frame_has_a_round_trip_strategy():
 @given(data=st.data(), node=st.integers(0, 63))
 def test_round_trip_per_frame(cls, data, node):
     frame = data.draw(FRAME_STRATEGIES[cls])
-    msg = encode(node, frame)
+    msg = assert_round_trip(node, frame)
     assert msg.dlc == odrive._LAYOUT[odrive._CMD_OF[cls]].dlc
-    got_node, got = decode(msg)
-    assert got_node == node and type(got) is cls
-    if cls is SetInputPos:
-        assert got.position == pytest.approx(frame.position, rel=1e-6, abs=1e-6)
-        assert abs(got.velocity_ff - frame.velocity_ff) <= 0.0005 * TURN + 1e-9
-        assert abs(got.torque_ff - frame.torque_ff) <= 0.0005 + 1e-9
-    else:
-        assert close(got, frame), (got, frame)
-    assert bytes(encode(node, got).data) == bytes(msg.data)
