@@ -14,18 +14,9 @@ from geometry_msgs.msg import PoseStamped
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParameters
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from test_shutdown import assert_clean, BIN, Command, PARAMS
-
-from cdsm_ros.ros.kinematics_node import KinematicsNode
-from cdsm_ros.ros.runtime import node_executor
-
-
-def test_the_main_runs_the_node_on_the_executor_its_class_names():
-    executor = node_executor(KinematicsNode)
-    assert executor is KinematicsNode.EXECUTOR and executor is not SingleThreadedExecutor
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])

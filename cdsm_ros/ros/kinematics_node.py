@@ -58,7 +58,7 @@ from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_ms
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
 from cdsm_ros.ros.node_support import robot_parameter_docs, spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_robot_parameters, declare_spec
-from cdsm_ros.ros.runtime import node_executor, run
+from cdsm_ros.ros.runtime import run
 from cdsm_ros.ros.tf import frame_problem, FrameNames, frames_problem, load_tf_message
 from cdsm_ros.ros.tf import NO_TF_HINT, section_tf, static_tf, TfBroadcaster
 
@@ -377,8 +377,7 @@ HELP_PARAMETERS = {'kinematics_node': [*robot_parameter_docs(), *spec_parameter_
 
 def main(args=None) -> int:
     """Run kinematics_node (``--help`` for the usage)."""
-    return run([KinematicsNode], args, command='kinematics_node',
-               executor_factory=node_executor(KinematicsNode))
+    return run([KinematicsNode], args, command='kinematics_node')     # on KinematicsNode.EXECUTOR
 
 
 if __name__ == '__main__':

@@ -497,7 +497,7 @@ class Runtime:
 
 
 def run(factories: Sequence[NodeFactory], args: Optional[Sequence[str]] = None, *,
-        executor_factory: Callable[..., object] = SingleThreadedExecutor,
+        executor_factory: Optional[Callable[..., object]] = None,
         name: Optional[str] = None, command: Optional[str] = None,
         module: Optional[str] = None, done: Optional[Callable[[List[Node]], object]] = None,
         period: float = 0.1, finish: Optional[Callable[[Runtime], int]] = None) -> int:
@@ -510,8 +510,10 @@ def run(factories: Sequence[NodeFactory], args: Optional[Sequence[str]] = None, 
     args : sequence of str, optional
         Command-line arguments; None means ``sys.argv``. ``--help`` before ``--ros-args``
         prints the usage and returns 0 without starting anything.
-    executor_factory : callable
-        Executor to spin with (see :class:`Runtime`).
+    executor_factory : callable, optional
+        Executor to spin with (see :class:`Runtime`). Default: for one node class (a node
+        executable's ``main``), the executor the class names (:func:`node_executor`), else
+        rclpy's SingleThreadedExecutor.
     name : str, optional
         Name in the log and the drives line; default: the first node's name.
     command : str, optional
@@ -540,6 +542,9 @@ def run(factories: Sequence[NodeFactory], args: Optional[Sequence[str]] = None, 
     early = command_line(args, command, module)
     if early is not None:
         return early
+    if executor_factory is None:
+        executor_factory = node_executor(factories[0]) if len(factories) == 1 \
+            else SingleThreadedExecutor
     status = 0
     with Runtime(name, args, executor_factory=executor_factory, command=command) as rt:
         try:

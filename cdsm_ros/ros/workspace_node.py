@@ -64,7 +64,7 @@ from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_
 from cdsm_ros.ros.node_support import spec_parameter_docs
 from cdsm_ros.ros.parameters import declare_actuation_parameters, declare_robot_parameters
 from cdsm_ros.ros.parameters import declare_spec
-from cdsm_ros.ros.runtime import node_executor, run
+from cdsm_ros.ros.runtime import run
 from cdsm_ros.ros.tf import frame_problem
 from cdsm_ros.workspace_box import prepare, SPOOL_PARAMS
 from cdsm_ros.workspace_markers import marker_specs, stamp_marker_array
@@ -371,8 +371,7 @@ HELP_PARAMETERS = {'workspace_node': [
 
 def main(args=None) -> int:
     """Run workspace_node (``--help`` for the usage)."""
-    return run([WorkspaceNode], args, command='workspace_node',
-               executor_factory=node_executor(WorkspaceNode))
+    return run([WorkspaceNode], args, command='workspace_node')     # on WorkspaceNode.EXECUTOR
 
 
 if __name__ == '__main__':
