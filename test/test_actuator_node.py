@@ -170,6 +170,23 @@ def test_cable_names_must_match_the_motor_count(ros):
 # --- commands --------------------------------------------------------------------------------
 
 
+def test_motor_states_go_out_only_while_someone_subscribes(ros):
+    channel = f'test-{uuid.uuid4().hex}'
+    node = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides(
+        {'actuation.channel': channel, **FAST})))
+    sent, real = [], node._motor_pub.publish
+    node._motor_pub.publish = lambda msg: sent.append(msg) or real(msg)     # a spy
+    probe = ros.node('probe')
+    cables = []
+    probe.create_subscription(JointState, 'cable_lengths', cables.append, 50)
+    ros.spin_until(lambda: len(cables) >= 20, what='20 cable_lengths messages')
+    assert sent == []
+    motors = []
+    probe.create_subscription(JointState, 'motor_states', motors.append, 50)
+    ros.spin_until(lambda: len(motors) >= 3, what='motor_states once subscribed')
+    assert motors[-1].name == node.motor_names and len(sent) >= 3
+
+
 def test_motor_commands_become_can_frames_and_cable_lengths(rig):
     observer = can.Bus(interface='virtual', channel=rig.channel, receive_own_messages=False)
     try:

@@ -20,12 +20,12 @@ send, in the caller's thread) when the setpoint budget allows, and the periodic 
 a period after it. The budget is a token bucket: at most ``rate`` setpoints per second per
 motor on average (what the bus-load check counts), in bursts of at most
 :data:`SETPOINT_BURST`. A periodic tick always judges the drives; it sends a target no
-command has sent yet, and repeats one already sent only while the budget is (nearly) full,
-that is while commands come slower than the control rate: a repeat never takes the setpoint
-of the next command. So commands at or below the control rate each reach the drives without
-the wait for a tick, and none is replaced by the next before it went out even when their
-arrivals bunch after a delay; faster ones are thinned to the control rate (the target then
-waits for the next tick, and a newer command replaces it).
+command has sent yet, and repeats one already sent every :data:`HOLD_REPEAT_PERIOD` while
+the budget is (nearly) full, that is while commands come slower than the control rate: a
+repeat never takes the setpoint of the next command. So commands at or below the control
+rate each reach the drives without the wait for a tick, and none is replaced by the next
+before it went out even when their arrivals bunch after a delay; faster ones are thinned to
+the control rate (the target then waits for the next tick, and a newer command replaces it).
 """
 
 from __future__ import annotations
@@ -57,6 +57,10 @@ PERIOD_HISTORY = 6000
 #: the control rate): commands at the control rate that bunch after a delay of a few periods
 #: are all sent (a simulation of jittered arrivals lost none with 4, some with 2 or 3).
 SETPOINT_BURST = 4
+#: A target the drives already have is sent again after this long [s] (10 Hz): it corrects
+#: a drive that missed a setpoint and feeds a drive-side watchdog of 0.2 s or more, without
+#: a frame per motor on every tick while the robot holds (an idle suite costs little).
+HOLD_REPEAT_PERIOD = 0.1
 
 
 class RobotState(str, enum.Enum):
@@ -148,6 +152,7 @@ class MotorController:
         self._faults: Tuple[DriveFault, ...] = ()
         self._target: Optional[np.ndarray] = None
         self._unsent = False                    # the target has not gone out yet
+        self._last_setpoint = -float('inf')     # when a target last went out
         self._grace_until = 0.0
         self._last_send_ok = self._clock()
         self._ticks = 0
@@ -279,9 +284,12 @@ class MotorController:
                 # tick, always has the budget); one already sent is repeated only while the
                 # budget is nearly full, so a repeat never takes the next command's setpoint.
                 tokens = self._refill(now)
-                if command or self._unsent or tokens >= SETPOINT_BURST - 0.5:
+                if command or self._unsent or (
+                        tokens >= SETPOINT_BURST - 0.5
+                        and now - self._last_setpoint >= HOLD_REPEAT_PERIOD):
                     self._tokens = max(0.0, tokens - 1.0)
                     self._unsent = False
+                    self._last_setpoint = now
                     self._send(lambda: self.bus.set_positions(self._target), now)
                 else:
                     self._last_send_ok = now    # the drives hold the target they have

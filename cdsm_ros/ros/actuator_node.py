@@ -497,7 +497,9 @@ class ActuatorNode(LifecycleNode):
             fresh = [i for i, s in enumerate(states) if not s.is_stale(timeout, now)]
             positions = [states[i].position for i in fresh]
             velocities = [states[i].velocity for i in fresh]
-        if fresh:
+        # Motor states only while someone listens (a bag, the trial runner, `ros2 topic
+        # echo`): at rest nothing else needs them, and each costs a message at the encoder rate.
+        if fresh and self._motor_pub.get_subscription_count():
             msg = JointState()
             msg.header.stamp = stamp
             msg.name = [self.motor_names[i] for i in fresh] if doubts else self.motor_names
