@@ -47,7 +47,7 @@ colcon-check: setup
 	$(PY) tools/colcon_check.py
 
 bench: setup
-	$(PY) -m bench
+	$(PY) -m bench --output bench.json
 
 # Faults at random while a trial loops (SOAK_DURATION seconds, default 10 min); not in `test`.
 SOAK_DURATION ?= 600

@@ -13,10 +13,14 @@ Ratios (no absolute thresholds, except the issue's goal for ``fk_vs_sin``):
   (issue 12). Three sections are given for reference;
 - ``batch_scaling``: time per sample of that forward call for batches of 1e3 .. 1e7 (1e7 only
   with 4 GB of memory available; its peak traced memory is reported) and ``linearity``, the
-  largest over the smallest time per sample for batches of 1e5 and more (1 = linear);
+  largest over the smallest time per sample for batches of 1e5 and more (1 = linear), and
+  ``linear_fit``: the total time against the batch fitted by a straight line, weighted by
+  1/t; ``goal_met`` when it meets every batch within 25 % (the issue: time must grow
+  linearly with the batch);
 - ``section_scaling``: time per sample for 1 .. 6 sections at 1e5 samples, per section, the
   spread (largest over smallest) of the time per section, and a straight-line fit
-  t = intercept + slope * sections with its largest relative residual;
+  t = intercept + slope * sections with its largest relative residual, and ``linear_fit``
+  as for the batches (``goal_met``: linear in the sections within 25 %);
 - ``per_message``: one sample of three sections with the backbone (20 and 50 poses per
   section), as the kinematics node calls it per message, in seconds per call.
 
@@ -147,6 +151,23 @@ def _available_memory() -> Optional[int]:
         return None
 
 
+#: "Grows linearly": a straight line t = a + b n (weighted by 1/t) meets every point within
+#: this relative residual (25 %: the machine's noise is about 10 %).
+LINEAR_RESIDUAL_GOAL = 0.25
+
+
+def affine_fit(x: np.ndarray, t: np.ndarray) -> dict:
+    """Fit t = intercept + slope * x, weighted by 1/t; return it and its largest residual."""
+    x, t = np.asarray(x, float), np.asarray(t, float)
+    design = np.stack([np.ones_like(x), x], axis=1) / t[:, None]
+    (intercept, slope), *_ = np.linalg.lstsq(design, np.ones_like(t), rcond=None)
+    residual = float(np.max(np.abs(intercept + slope * x - t) / t))
+    return {'intercept_s': float(intercept), 'slope_s': float(slope),
+            'max_relative_residual': residual,
+            'goal': f'max_relative_residual <= {LINEAR_RESIDUAL_GOAL:g} (linear growth)',
+            'goal_met': bool(residual <= LINEAR_RESIDUAL_GOAL)}
+
+
 def batch_scaling(sizes=(1_000, 10_000, 100_000, 1_000_000, 10_000_000)) -> dict:
     """Return the time per sample of the forward model (1 section, no backbone) per batch."""
     model = _model(1)
@@ -178,7 +199,10 @@ def batch_scaling(sizes=(1_000, 10_000, 100_000, 1_000_000, 10_000_000)) -> dict
     notes.append('results of 1e6 samples and more (128 MB of transforms) land in fresh, '
                  'page-faulted memory, 1e5 (13 MB) in memory the allocator reuses: part of '
                  'the per-sample difference is that first touch, not the computation')
+    n = np.array([r['samples'] for r in rows], float)
+    total = np.array([r['s_per_sample'] for r in rows]) * n
     return {'sections': 1, 'batches': rows, 'notes': notes,
+            'linear_fit': affine_fit(n, total),
             'linearity': max(big) / min(big) if big else None,
             'linearity_over': [r['samples'] for r in rows if r['samples'] >= 100_000]}
 
@@ -204,6 +228,7 @@ def section_scaling(samples: int = 100_000, max_sections: int = 6, runs: int = 7
             'fit': {'intercept_s': float(intercept), 'slope_s_per_section': float(slope),
                     'max_relative_residual': float(np.max(np.abs(intercept + slope * k - t)
                                                           / t))},
+            'linear_fit': affine_fit(k, t),
             'note': 'the first section costs less than each further one (which composes its '
                     'arc with the frame below), so time per section rises toward the slope; '
                     'a constant increment (increment_spread near 1) is linear growth. The '
