@@ -161,6 +161,17 @@ def test_quaternion_round_trip(q):
     assert min(np.abs(back - q).max(), np.abs(back + q).max()) < 1e-9
 
 
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(
+    lambda v: np.linalg.norm(v) > 1e-3))
+def test_one_matrix_and_a_batch_give_the_same_quaternion(q):
+    # One matrix takes a float path, a batch the array path: the same answer, 180 deg too.
+    r = quaternion_to_matrix(np.array(q) / np.linalg.norm(q))
+    half_turn = quaternion_to_matrix(np.array([q[0], q[1], q[2], 0.0])
+                                     / max(np.linalg.norm(q[:3]), 1e-3))
+    for m in (r, half_turn):
+        assert_allclose(matrix_to_quaternion(m), matrix_to_quaternion(m[None])[0], atol=1e-15)
+
+
 def test_quaternion_order_is_xyzw():
     half = np.pi / 4       # 90 deg about z
     r = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
