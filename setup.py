@@ -40,6 +40,7 @@ setup(
             'bringup = cdsm_ros.entry:bringup',
             'trial_runner = cdsm_ros.entry:trial_runner',
             'recorder = cdsm_ros.entry:recorder',
+            'tracker_sim_node = cdsm_ros.entry:tracker_sim_node',
         ],
     },
 )

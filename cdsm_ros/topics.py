@@ -15,6 +15,10 @@ runner's clock, the clock of a bag's receive times) and per step its ``label``, 
 ``target`` (in the unit of its topic), ``angles_rad`` and ``ramp_begin_s``, ``ramp_end_s``,
 ``hold_begin_s``, ``hold_end_s`` [s from the start]. ``cdsm report`` takes the holds from it
 (see :func:`cdsm_ros.ros.trial_runner.schedule_json`).
+
+``tip_measured`` is the tip as a tracker measures it, in the tracker's frame (not the base):
+from a real tracker's driver, or from the twin's ``tracker_sim_node`` (its ``tracker.topic``
+parameter, whose default this is; see :mod:`cdsm_ros.twin`).
 """
 
 from typing import Dict, List, NamedTuple, Tuple
@@ -31,6 +35,8 @@ WORKSPACE_POINTS = 'workspace/points'
 WORKSPACE_MARKERS = 'workspace/markers'
 DIAGNOSTICS = '/diagnostics'
 TRIAL_SCHEDULE = 'trial/schedule'
+#: The default ``tracker.topic``: the tip as a tracker measures it (the twin's simulated one).
+TIP_MEASURED = 'tip_measured'
 
 #: Fields of the configuration topic, per section, in order.
 CONFIGURATION_FIELDS = ('arc_length', 'curvature', 'bending_plane', 'bend_angle')
@@ -46,12 +52,13 @@ class Topic(NamedTuple):
 
 
 _ACT, _KIN, _WS, _TRIAL = 'actuator_node', 'kinematics_node', 'workspace_node', 'trial_runner'
+_TRACKER = 'tracker_sim_node'
 
 #: Every topic the suite publishes or is commanded with, in the README's order.
 TOPICS: Tuple[Topic, ...] = (
     Topic(MOTOR_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
     Topic(CABLE_LENGTH_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
-    Topic(MOTOR_STATES, 'sensor_msgs/msg/JointState', (_ACT,), (_TRIAL,)),
+    Topic(MOTOR_STATES, 'sensor_msgs/msg/JointState', (_ACT,), (_TRIAL, _TRACKER)),
     Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN,)),
     Topic(TIP_POSE, 'geometry_msgs/msg/PoseStamped', (_KIN,), ()),
     Topic(BACKBONE, 'nav_msgs/msg/Path', (_KIN,), ()),
@@ -61,6 +68,8 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(WORKSPACE_MARKERS, 'visualization_msgs/msg/MarkerArray', (_WS,), ()),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', (_ACT,), (_TRIAL,)),
     Topic(TRIAL_SCHEDULE, 'std_msgs/msg/String', (_TRIAL,), ()),
+    # A real tracker's driver publishes it ('user'); the twin's tracker_sim_node simulates one.
+    Topic(TIP_MEASURED, 'geometry_msgs/msg/PoseStamped', ('user', _TRACKER), ()),
 )
 
 #: Topic -> type (``pkg/msg/Type``) of :data:`TOPICS`: the default topic set of ``cdsm

@@ -24,6 +24,10 @@ autostart : bool (default true)
     The actuator (a managed node, launch_ros ``LifecycleNode``) configures and activates
     itself as it starts; false leaves it unconfigured: ``ros2 lifecycle set /actuator_node
     configure``, then ``activate`` (its ``autostart`` parameter).
+twin : path (default '': no twin)
+    Params file of a twin (``config/twin.yaml``): starts ``tracker_sim_node`` with the
+    params file and then this one, a true robot whose parameters differ from the model's
+    and a simulated tracker that publishes its tip on ``tip_measured``.
 
 When a CAN node (the actuator, or the simulator process) exits, the whole launch shuts
 down: a robot whose driver died must not go on looking alive (respawning it would re-arm
@@ -35,6 +39,7 @@ Example::
     ros2 launch cdsm_ros cdsm.launch.py namespace:=arm1 frame_prefix:=arm1/
     ros2 launch cdsm_ros cdsm.launch.py use_sim:=false     # config/cdsm_hardware.yaml, can0
     ros2 launch cdsm_ros cdsm.launch.py autostart:=false   # then: ros2 lifecycle set ...
+    ros2 launch cdsm_ros cdsm.launch.py twin:=config/twin.yaml   # + the twin's tracker
 """
 
 import os
@@ -71,6 +76,7 @@ def _nodes(context, *args, **kwargs):
     prefix = {'frame_prefix': LaunchConfiguration('frame_prefix').perform(context)}
     level = LaunchConfiguration('log_level').perform(context)
     autostart = LaunchConfiguration('autostart').perform(context).strip().lower() in _TRUE
+    twin = LaunchConfiguration('twin').perform(context).strip()
 
     def node(executable, extra=(), on_exit=None):
         # The actuator is a managed node: launch_ros follows its transitions (and can send
@@ -94,11 +100,15 @@ def _nodes(context, *args, **kwargs):
         can = {'actuation.interface': 'socketcan', 'actuation.channel': channel}
         actuators = [node('motor_sim_node', [can], stop),
                      node('actuator_node', [{**can, 'actuation.simulate': False}], stop)]
-    return actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix])]
+    nodes = actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix])]
+    if twin:
+        # The twin's file after the suite's: the true robot's values win.
+        nodes.append(node('tracker_sim_node', [os.path.abspath(twin)]))
+    return nodes
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Describe the suite: actuator, simulator (optional), kinematics and workspace nodes."""
+    """Describe the suite: actuator, simulator (optional), kinematics, workspace, twin."""
     return LaunchDescription([
         DeclareLaunchArgument('use_sim', default_value='true',
                               description='simulated drives (true) or real ones (false)'),
@@ -119,5 +129,9 @@ def generate_launch_description() -> LaunchDescription:
                               description='the actuator configures and activates itself '
                                           '(false: unconfigured until ros2 lifecycle set '
                                           '/actuator_node configure)'),
+        DeclareLaunchArgument('twin', default_value='',
+                              description="params file of a twin's true robot and tracker "
+                                          '(e.g. config/twin.yaml): starts tracker_sim_node; '
+                                          "'': none"),
         OpaqueFunction(function=_nodes),
     ])

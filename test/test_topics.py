@@ -8,6 +8,7 @@ from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
 from cdsm_ros.topics import SUITE_TOPICS, TOPICS
 
 README = Path(__file__).resolve().parents[1] / 'README.md'
+TWIN = README.parent / 'config' / 'twin.yaml'       # the suite with a twin: every node
 # | `name` (sub) | pkg/Type | node | content |
 ROW = re.compile(r'^\| `([^`~]+)`( \(sub\))? \| ([\w]+)/(\w+) \| (\w+) \|')
 
@@ -42,7 +43,7 @@ def test_every_table_topic_is_in_the_readme():
 def test_the_running_suite_publishes_and_subscribes_as_the_table_says(ros):
     nodes = create_nodes({'actuation.channel': f'topics_{uuid.uuid4().hex}',
                           'workspace.samples': 2000, 'workspace.compute_on_start': False},
-                         context=ros.context)
+                         context=ros.context, twin=str(TWIN))
     try:
         probe = ros.node('topics_probe')
 

@@ -13,7 +13,7 @@ from cdsm_ros.cli.suite_common import no_answer
 
 #: The topics ``watch`` knows (the names of :data:`cdsm_ros.ros.suite_client.WATCH_TOPICS`).
 TOPICS = ('tip_pose', 'cable_lengths', 'motor_states', 'configuration', 'diagnostics',
-          'backbone')
+          'backbone', 'tip_measured')
 #: Messages the rate is averaged over.
 RATE_WINDOW = 20
 

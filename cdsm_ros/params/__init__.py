@@ -5,9 +5,10 @@ Modules
 spec
     :class:`Param` (one parameter: type, default, unit, description, range, read-only,
     array length rule) and :class:`Spec` (the ordered table of one namespace).
-robot, actuation, workspace, nodes
+robot, actuation, workspace, tracker, nodes
     The tables: :data:`ROBOT` (``robot.*``), :data:`ACTUATION` (``actuation.*``),
-    :data:`WORKSPACE` (``workspace.*``), and the nodes' own: :data:`FRAMES`,
+    :data:`WORKSPACE` (``workspace.*``), :data:`TRACKER` (``tracker.*``), and the nodes'
+    own: :data:`FRAMES`,
     :data:`ACTUATOR_NODE`, :data:`WORKSPACE_NODE`, :data:`TRIAL_RUNNER`, :data:`RECORDER`;
     :data:`NODES` says which tables each node declares from.
 docs
@@ -29,7 +30,8 @@ from cdsm_ros.params.nodes import ACTUATOR_NODE, FRAMES, NODES, RECORDER, SPECS
 from cdsm_ros.params.nodes import TRIAL_RUNNER, WORKSPACE_NODE
 from cdsm_ros.params.robot import ROBOT
 from cdsm_ros.params.spec import Param, Spec
+from cdsm_ros.params.tracker import TRACKER
 from cdsm_ros.params.workspace import WORKSPACE
 
 __all__ = ['ACTUATION', 'ACTUATOR_NODE', 'FRAMES', 'NODES', 'Param', 'RECORDER', 'ROBOT',
-           'SPECS', 'Spec', 'TRIAL_RUNNER', 'WORKSPACE', 'WORKSPACE_NODE']
+           'SPECS', 'Spec', 'TRACKER', 'TRIAL_RUNNER', 'WORKSPACE', 'WORKSPACE_NODE']

@@ -84,4 +84,5 @@ ACTUATION = Spec('actuation', 'actuation.', [
          'zero_angle); with `angle_min`/`angle_max` it also fixes the cable length range. '
          'actuator_node declares them all (`zero_angle` writable by the node itself, for '
          '`~/zero`), motor_sim_node those of the simulator, trial_runner those of the '
-         "limits, workspace_node the spool mapping (it follows the actuator's values).")
+         "limits, workspace_node the spool mapping (it follows the actuator's values), "
+         "tracker_sim_node the true robot's motor names and spool mapping.")

@@ -31,7 +31,10 @@ def _matches(pattern: str, node: str) -> bool:
     node = node if node.startswith('/') else '/' + node
     if pattern in ('/**', node):
         return True
-    return fnmatchcase(node, pattern.replace('**', '*'))
+    if fnmatchcase(node, pattern.replace('**', '*')):
+        return True
+    # rcl's '/**/' is zero or more namespace parts: '/**/tracker_sim_node' is also the root's.
+    return '/**/' in pattern and _matches(pattern.replace('/**/', '/', 1), node)
 
 
 def load_params(path: Union[str, Path], node_name: str = 'cdsm') -> Dict[str, Any]:

@@ -1,7 +1,8 @@
 """The nodes' own parameters (no namespace prefix), and which tables each node declares.
 
 ``frames`` is shared by the two nodes that publish frames; ``workspace_node``,
-``trial_runner`` and ``recorder`` are the parameters of one node each (``actuator_name`` is
+``trial_runner`` and ``recorder`` are the parameters of one node each (``tracker.*``, the
+simulated tracker's, is in :mod:`cdsm_ros.params.tracker`) (``actuator_name`` is
 in two of them: the same name with two meanings).
 """
 
@@ -12,6 +13,7 @@ from typing import Dict, Tuple
 from cdsm_ros.params.actuation import ACTUATION
 from cdsm_ros.params.robot import ROBOT
 from cdsm_ros.params.spec import Param, Spec
+from cdsm_ros.params.tracker import TRACKER
 from cdsm_ros.params.workspace import WORKSPACE
 from cdsm_ros.topics import SUITE_TOPICS
 
@@ -88,7 +90,7 @@ RECORDER = Spec('recorder', '', [
 
 #: Every table, in the README's order.
 SPECS: Tuple[Spec, ...] = (ROBOT, FRAMES, ACTUATION, ACTUATOR_NODE, WORKSPACE, WORKSPACE_NODE,
-                           TRIAL_RUNNER, RECORDER)
+                           TRIAL_RUNNER, RECORDER, TRACKER)
 
 #: The tables each node executable declares parameters from (a test starts every node and
 #: compares what it declares with these).
@@ -99,6 +101,7 @@ NODES: Dict[str, Tuple[Spec, ...]] = {
     'workspace_node': (ROBOT, WORKSPACE, ACTUATION, FRAMES, WORKSPACE_NODE),
     'trial_runner': (TRIAL_RUNNER, ACTUATION, ROBOT),
     'recorder': (RECORDER,),
+    'tracker_sim_node': (TRACKER, ROBOT, ACTUATION),
 }
 
 

@@ -8,7 +8,9 @@ Nodes (each with its own name, all reading the same params file):
 - ``actuator_node``: motors on CAN (talking to the simulator through the virtual bus, the
   same frames as on ``can0``);
 - ``kinematics_node``: cable lengths -> tip pose, backbone, configuration, markers;
-- ``workspace_node``: ``~/compute`` workspace statistics.
+- ``workspace_node``: ``~/compute`` workspace statistics;
+- ``tracker_sim_node`` (:func:`create_nodes` with ``twin``, as ``cdsm run --twin FILE``):
+  the twin, a true robot that differs from the model and a simulated tracker of its tip.
 
 Run it with ``ros2 run cdsm_ros bringup --ros-args --params-file config/cdsm.yaml``.
 """
@@ -27,6 +29,7 @@ from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 from cdsm_ros.ros.runtime import NodeThreadsExecutor, run
+from cdsm_ros.ros.tracker_sim_node import TrackerSimNode
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node')
@@ -55,7 +58,7 @@ def resolved(name: str, overrides: Mapping[str, Any], context: Optional[Context]
 
 
 def create_nodes(params: Optional[Mapping[str, Any]] = None,
-                 context: Optional[Context] = None) -> List[Node]:
+                 context: Optional[Context] = None, twin: Optional[str] = None) -> List[Node]:
     """Create the suite's nodes in ``context`` (simulator first, so the drives answer).
 
     Parameters
@@ -65,6 +68,10 @@ def create_nodes(params: Optional[Mapping[str, Any]] = None,
         the params file given with ``--ros-args --params-file`` and the defaults.
     context : rclpy.context.Context, optional
         Default: the global context.
+    twin : str, optional
+        Params file of the twin (``config/twin.yaml``): adds ``tracker_sim_node``, which
+        reads it on top of the suite's params file (without the ``params`` overrides: the
+        true robot's values are the twin file's).
 
     Returns
     -------
@@ -86,6 +93,9 @@ def create_nodes(params: Optional[Mapping[str, Any]] = None,
             overrides), **kwargs))
         nodes.append(KinematicsNode(parameter_overrides=_as_overrides(overrides), **kwargs))
         nodes.append(WorkspaceNode(parameter_overrides=_as_overrides(overrides), **kwargs))
+        if twin:
+            nodes.append(TrackerSimNode(cli_args=['--ros-args', '--params-file', str(twin)],
+                                        **kwargs))
     except BaseException:
         destroy_nodes(nodes)
         raise

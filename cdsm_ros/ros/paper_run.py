@@ -181,7 +181,7 @@ def play_table(runner: PaperTableRunner, emit: Callable[[str], None],
 
 def run_suite(params: Optional[str] = None, *, once: bool = False, timeout: float = 15.0,
               out: Callable[[str], None] = print, err: Callable[[str], None] = print,
-              name: str = 'cdsm run') -> int:
+              name: str = 'cdsm run', twin: Optional[str] = None) -> int:
     """Start the suite, play the paper's table through the motors, then serve until a signal.
 
     A signal at any moment (start-up, the table, serving) stops the table's thread, the
@@ -202,6 +202,9 @@ def run_suite(params: Optional[str] = None, *, once: bool = False, timeout: floa
         Takes the reason of a failure (a set that did not settle, a suite that cannot start).
     name : str
         The command's name in the drives line.
+    twin : str, optional
+        Params file of a twin: the suite gets a ``tracker_sim_node`` with it
+        (:func:`~cdsm_ros.ros.bringup.create_nodes`).
 
     Returns
     -------
@@ -220,7 +223,7 @@ def run_suite(params: Optional[str] = None, *, once: bool = False, timeout: floa
     with Runtime(name, ['cdsm'] + ros_args, context=context,
                  executor_factory=NodeThreadsExecutor, logger_name='cdsm') as rt:
         try:
-            suite = rt.add(lambda: create_nodes(context=context))
+            suite = rt.add(lambda: create_nodes(context=context, twin=twin))
             kinematics = next(n for n in suite if n.get_name() == 'kinematics_node')
             runner = rt.add(lambda: PaperTableRunner(kinematics.model.cable_names,
                                                      context=context))

@@ -81,6 +81,7 @@ WATCH_TOPICS = {
     'configuration': (JointState, topics.CONFIGURATION),
     'diagnostics': (DiagnosticArray, topics.DIAGNOSTICS),
     'backbone': (Path, topics.BACKBONE),
+    'tip_measured': (PoseStamped, topics.TIP_MEASURED),
 }
 
 #: Move kinds: command topic and the measured topic that shows the target reached.
@@ -218,6 +219,8 @@ def summarize(topic: str, msg) -> str:
     """Return a compact one-line text of a message of one of :data:`WATCH_TOPICS`."""
     if topic == 'tip_pose':
         return _mm(msg.pose.position)
+    if topic == 'tip_measured':                 # in the tracker's frame, not the base
+        return f'{_mm(msg.pose.position)} in {msg.header.frame_id}'
     if topic == 'backbone':
         if not msg.poses:
             return 'no poses'
