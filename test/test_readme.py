@@ -65,6 +65,29 @@ def test_fk_json_is_what_cdsm_fk_prints():
     _check_shown(shown, json.loads(done.stdout), 'fk')
 
 
+def test_ik_json_is_what_cdsm_ik_prints():
+    shown = json.loads(_block_after('`cdsm ik --units mm\n20 0 80` prints'),
+                       parse_float=Decimal, parse_int=Decimal)
+    done = _cdsm('ik', '--units', 'mm', '20', '0', '80')
+    assert done.returncode == 0, done.stderr
+    _check_shown(shown, json.loads(done.stdout), 'ik')
+    # The limit quoted for the unreachable example.
+    quoted = re.search(r'`cdsm ik --units mm 60 0\n60`: `(.*?)`\)', README, flags=re.S).group(1)
+    done = _cdsm('ik', '--units', 'mm', '60', '0', '60')
+    assert done.returncode == 3
+    assert json.loads(done.stdout)['limit'] == ' '.join(quoted.split())
+
+
+def test_unreachable_tip_refusal_is_what_the_trial_check_prints(tmp_path):
+    quoted = re.search(r"`(step 2 \(tip\): field 'tip' = .*?); \.\.\.\)`", README,
+                       flags=re.S).group(1)
+    (tmp_path / 'far.yaml').write_text('length_unit: mm\nsteps:\n  - motor_angles: [0, 0, 0]\n'
+                                       '  - tip: [200, 0, 50]\n', encoding='utf-8')
+    done = _cdsm('trial', 'far.yaml', '--check', cwd=tmp_path)
+    assert done.returncode == 2 and done.stdout == ''
+    assert ' '.join(quoted.split()) in done.stderr
+
+
 def test_bad_yaml_error_is_what_cdsm_trial_prints(tmp_path):
     block = _block_after('YAML aliases (`*name`) are refused')
     lines = block.splitlines()

@@ -8,6 +8,7 @@ from numpy.testing import assert_allclose
 import pytest
 
 from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.rotations import matrix_to_quaternion
 from cdsm_ros.trials import load_trial, parse_trial, Schedule, TrialError, TrialLimits
 from cdsm_ros.trials.schema import MAX_STEPS
 
@@ -19,7 +20,8 @@ def trial(steps, **top):
     return parse_trial(dict(steps=steps, **top), LIMITS, source='t.yaml')
 
 
-@pytest.mark.parametrize('name', ['paper_table1', 'bending_sweep', 'circle', 'random_sweep'])
+@pytest.mark.parametrize('name', ['paper_table1', 'bending_sweep', 'circle', 'random_sweep',
+                                  'tip_circle'])
 def test_shipped_trials_load(name):
     t = load_trial(TRIALS / f'{name}.yaml', LIMITS)
     assert t.name == name and t.steps and t.duration > 0
@@ -111,7 +113,21 @@ def test_schedule_ramp_between_kinds_is_straight_in_both_spaces():
     ([{'motor_angles': [0, 0, 0], 'repeat': 0}], {}, r"'repeat' = 0.*integer >= 1"),
     ([{'motor_angles': [0, 0, 0], 'speed': 3}], {}, r"'speed' = 3.*not a step key"),
     ([{'motor_angles': [0, 0, 0], 'cable_lengths': [1, 1, 1]}], {}, r'exactly one target'),
-    ([{'tip': [0, 0, 0.08]}], {}, r'step 1 \(tip\).*inverse kinematics'),
+    ([{'tip': [0, 0]}], {}, r"step 1 \(tip\): field 'tip' = \[0, 0\].*list of 3 numbers \[m\]"),
+    ([{'tip': 'up'}], {}, r"field 'tip' = 'up'.*\[x, y, z\] in m, or \{position"),
+    ([{'tip': {'orientation': [0, 0, 0, 1]}}], {}, r"'tip.position' = None.*required"),
+    ([{'tip': {'position': [0, 0, 0.08], 'orientation': [0, 0, 0, 0]}}], {},
+     r"'tip.orientation' = \[0, 0, 0, 0\].*non-zero norm"),
+    ([{'tip': {'position': [0, 0, 0.08], 'yaw': 1}}], {}, r"'tip.yaw' = 1.*not a key of tip"),
+    ([{'tip_path': []}], {}, r"'tip_path' = \[\].*non-empty list"),
+    ([{'tip_path': [[0, 0, 0.08], [0, 0]]}], {}, r"'tip_path\[1\]' = \[0, 0\].*3 numbers"),
+    ([{'tip_path': {'line': {}}}], {}, r"'tip_path.line' = \{\}.*known keys: \['circle'\]"),
+    ([{'tip_path': {'circle': {'center': [0, 0, 0.08]}}}], {},
+     r"'tip_path.circle.radius' = None.*required \(in m\)"),
+    ([{'tip_path': {'circle': {'center': [0, 0, 0.08], 'radius': 0}}}], {},
+     r"'tip_path.circle.radius' = 0.*> 0 m"),
+    ([{'tip_path': {'circle': {'center': [0, 0, 0.08], 'radius': 0.01, 'points': 1}}}], {},
+     r"'tip_path.circle.points' = 1.*>= 2"),
     ([{'bend': {'bend_angle': -0.1, 'bending_plane': 0}}], {}, r"'bend.bend_angle' = -0.1"),
     ([{'bend': {'bend_angle': 2.0, 'bending_plane': 0}}], {},
      r'step 1 \(bend\).*needs the motor angle .*outside'),
@@ -195,6 +211,8 @@ def test_spool_range_end_refusals_agree_with_the_actuator():
     ({'bending_sweep': {'points': 100_000_000}}, 'bending_sweep.points', '100000000'),
     ({'circle': {'bend_angle': 0.3, 'points': 100_000_000}}, 'circle.points', '100000000'),
     ({'random': {'count': 100_000_000, 'seed': 0}}, 'random.count', '100000000'),
+    ({'tip_path': {'circle': {'center': [0, 0, 0.08], 'radius': 0.01,
+                              'points': 100_000_000}}}, 'tip_path.circle.points', '100000000'),
     ({'motor_angles': [0, 0, 0], 'repeat': 100_000_000}, 'motor_angles', r'\[0, 0, 0\]'),
 ])
 def test_oversized_trial_is_refused_before_it_is_generated(step, field, shown):
@@ -257,3 +275,112 @@ def test_schedule_refuses_non_finite_start_angles(bad):
     t = trial([{'motor_angles': [0.1, 0, 0]}])
     with pytest.raises(ValueError, match=rf'start angle of motor_2 is {bad!r} rad'):
         Schedule(t, LIMITS, start_angles=[0.0, bad, 0.0])
+
+
+# --- tip targets (solved by inverse kinematics at load time) --------------------------------
+
+MODEL = RobotModel.from_params({})
+
+
+def tip_of(lengths):
+    return MODEL.forward(lengths, backbone=False).tip
+
+
+def test_tip_steps_load_into_cable_lengths_whose_tip_is_the_target():
+    t = trial([{'tip': [20.0, 0.0, 80.0]}, {'tip': [-5.0, 12.0, 78.0]}], length_unit='mm')
+    for step, target in zip(t.steps, ([20.0, 0.0, 80.0], [-5.0, 12.0, 78.0])):
+        assert step.kind == 'cable_lengths' and step.label == f'step {step.index}'
+        assert_allclose(tip_of(step.lengths)[:3, 3], np.array(target) * 1e-3, atol=1e-6)
+        assert LIMITS.length_problem(step.lengths) is None
+        assert_allclose(LIMITS.spool.angles_to_lengths(step.angles), step.lengths, atol=1e-15)
+
+
+def test_a_tip_pose_step_reaches_the_orientation():
+    lengths = np.array([0.080, 0.085, 0.090])
+    pose = tip_of(lengths)
+    q = matrix_to_quaternion(pose[:3, :3])
+    (step,) = trial([{'tip': {'position': pose[:3, 3].tolist(),
+                              'orientation': (2 * q).tolist()}}]).steps
+    assert_allclose(step.lengths, lengths, atol=1e-6)
+    assert_allclose(tip_of(step.lengths)[:3, :3], pose[:3, :3], atol=1e-6)
+
+
+def test_tip_steps_start_from_the_previous_steps_lengths():
+    # Two sections, three cables each: a tip position has many solutions; each step's is the
+    # one nearest the step before it, so the same target after different steps differs.
+    params = {'robot.section_count': 2, 'robot.cable_offset': [0.02, 0.015],
+              'robot.cable_angles': [1.5708, 3.6652, 5.7596, 0.5236, 2.618, 4.7124],
+              'robot.cable_names': [f'c{i}' for i in range(1, 7)],
+              'actuation.node_ids': [1, 2, 3, 4, 5, 6],
+              'actuation.motor_names': [f'm{i}' for i in range(1, 7)],
+              'actuation.spool_radius': [0.01] * 3 + [0.02] * 3,
+              'actuation.winding_sign': [1.0] * 6, 'actuation.zero_angle': [0.0] * 6,
+              'actuation.rest_length': [0.085] * 3 + [0.17] * 3,
+              'actuation.angle_min': [-2.0] * 6, 'actuation.angle_max': [2.0] * 6}
+    limits = TrialLimits.from_params(params)
+    model = limits.model
+    before = [[0.084, 0.086, 0.085, 0.170, 0.165, 0.172],
+              [0.080, 0.090, 0.085, 0.160, 0.175, 0.170]]
+    target = (model.forward(before[0], backbone=False).tip[:3, 3] + [1e-3, -1e-3, 5e-4])
+    solved = []
+    for lengths in before:
+        t = parse_trial({'steps': [{'cable_lengths': lengths}, {'tip': target.tolist()}]},
+                        limits, source='t.yaml')
+        q = t.steps[1].lengths
+        assert_allclose(model.forward(q, backbone=False).tip[:3, 3], target, atol=1e-6)
+        # Nearer the step before than the other start's solution is.
+        solved.append(q)
+    assert np.linalg.norm(solved[0] - before[0]) < np.linalg.norm(solved[1] - before[0])
+    assert np.linalg.norm(solved[1] - before[1]) < np.linalg.norm(solved[0] - before[1])
+
+
+def test_an_unreachable_tip_is_refused_with_the_nearest_point_in_the_file_unit():
+    with pytest.raises(TrialError) as caught:
+        trial([{'motor_angles': [0, 0, 0]}, {'tip': [200, 0, 50]}], length_unit='mm')
+    message = str(caught.value)
+    found = re.search(r"^t.yaml: step 2 \(tip\): field 'tip' = \[200, 0, 50\] is not allowed: a "
+                      r'tip position the robot can reach; the nearest reachable tip found is '
+                      r'\[(.*)\] mm, (.*) mm away \((.*)\)$', message)
+    assert found, message
+    nearest = np.array([float(v) for v in found.group(1).split(',')])
+    assert_allclose(float(found.group(2)), np.linalg.norm(nearest - [200, 0, 50]), rtol=1e-4)
+    assert 'cable 2 (section 1) at its upper bound' in found.group(3)
+    assert 'motor_2 at -2.0000 rad' in found.group(3)
+
+
+def test_a_tip_path_point_out_of_reach_is_named():
+    with pytest.raises(TrialError, match=r"step 1 \(tip_path\): field 'tip_path \(point 2/3\)' "
+                                         r'= \[0.1, 0.0, 0.08\] is not allowed: a tip position '
+                                         r'the robot can reach; the nearest .* m away'):
+        trial([{'tip_path': [[0, 0, 0.08], [0.1, 0, 0.08], [0, 0, 0.08]]}])
+
+
+def test_a_tip_path_circle_expands_into_tip_steps_on_the_circle():
+    t = trial([{'tip_path': {'circle': {'center': [0, 0, 80], 'radius': 20, 'points': 5,
+                                        'angle': [0, 180]}},
+                'hold_time': 0.5}], length_unit='mm', angle_unit='deg')
+    assert [s.label for s in t.steps] == [f'step 1 (tip_path point {n}/5)' for n in range(1, 6)]
+    angles = np.radians(np.linspace(0, 180, 5))
+    expected = np.stack([20 * np.cos(angles), 20 * np.sin(angles), np.full(5, 80.0)], -1)
+    tips = np.array([tip_of(s.lengths)[:3, 3] for s in t.steps]) * 1e3
+    assert_allclose(tips, expected, atol=1e-3)
+    assert all(s.kind == 'cable_lengths' and s.hold_time == 0.5 for s in t.steps)
+
+
+def test_a_tip_path_list_is_played_in_order():
+    points = [[0.01, 0.0, 0.08], [0.0, 0.01, 0.08], [-0.01, 0.0, 0.082]]
+    t = trial([{'tip_path': points, 'repeat': 2}])
+    assert len(t.steps) == 6
+    tips = np.array([tip_of(s.lengths)[:3, 3] for s in t.steps])
+    assert_allclose(tips, points + points, atol=1e-6)
+
+
+def test_the_shipped_tip_circle_draws_its_circle_and_schedules():
+    t = load_trial(TRIALS / 'tip_circle.yaml', LIMITS)
+    path = [s for s in t.steps if 'tip_path' in s.label]
+    assert len(path) == 25
+    tips = np.array([tip_of(s.lengths)[:3, 3] for s in path])
+    assert_allclose(np.hypot(tips[:, 0], tips[:, 1]), 0.020, atol=1e-6)
+    assert_allclose(tips[:, 2], 0.080, atol=1e-6)
+    assert_allclose(t.steps[-1].lengths, [0.085] * 3, atol=1e-6)   # straight at rest
+    Schedule(t, LIMITS)        # the ramps are inside actuation.velocity_limit

@@ -1,7 +1,8 @@
 """The ``cdsm`` command: the model, workspace and suite from a shell, JSON on stdout.
 
 Each subcommand lives in its own module with ``add_parser(subparsers)`` and ``run(args)``;
-``run`` returns the exit status. Bad input exits with status 2 and one line on stderr.
+``run`` returns the exit status. Bad input exits with status 2 and one line on stderr;
+``ik`` exits with status 3 for a target the robot cannot reach (its JSON says why).
 ``run``, ``trial`` and ``record`` handle Ctrl-C and SIGTERM themselves: an orderly shutdown
 (drives idle, bags closed) and status 0 (:class:`cdsm_ros.ros.runtime.StopRequest`);
 the other commands end with status 130 on Ctrl-C.
@@ -15,11 +16,11 @@ import sys
 from typing import List, Optional
 
 from cdsm_ros.cli import actuator, move, status, watch
-from cdsm_ros.cli import fk, run, workspace
+from cdsm_ros.cli import fk, ik, run, workspace
 from cdsm_ros.cli import record, report, shapes, trial
 from cdsm_ros.entry import release
 
-SUBCOMMANDS = [fk, workspace, run, trial, record, report, shapes]
+SUBCOMMANDS = [fk, ik, workspace, run, trial, record, report, shapes]
 # The verbs for a running suite (no ros2 needed); watch ends with status 0 on Ctrl-C.
 SUBCOMMANDS += [status, watch, move, actuator]
 

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, Mapping, Optional, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
 from cdsm_ros.cli.common import add_params_argument, print_json, read_params, UNITS
 from cdsm_ros.kinematics.length_scale import check_length_scale, range_for
 from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.kinematics.pcc import Configuration
 from cdsm_ros.kinematics.rotations import matrix_to_quaternion
 
 
@@ -93,20 +94,44 @@ def run(args: argparse.Namespace) -> int:
         if args.units == 'm':
             raise
         raise ValueError(f'{exc} (lengths given: {given.tolist()} {args.units})') from None
-    c = result.config
-    _warn_units(given, args.units, model, length_range, c.bend_angle)
-    sections = [{
-        'arc_length': float(c.arc_length[k] / scale),
-        'curvature': float(c.curvature[k] * scale),
-        'bending_plane': float(c.bending_plane[k]),
-        'bend_angle': float(c.bend_angle[k]),
-    } for k in range(c.n_sections)]
-    tip = result.tip
+    _warn_units(given, args.units, model, length_range, result.config.bend_angle)
     print_json({
         'units': args.units,
-        'sections': sections,
-        'tip': {'position': (tip[:3, 3] / scale).tolist(),
-                'orientation': matrix_to_quaternion(tip[:3, :3]).tolist()},
+        'sections': sections_json(result.config, scale),
+        'tip': tip_json(result.tip, scale),
         'backbone': (result.backbone[:, :3, 3] / scale).tolist(),
     })
     return 0
+
+
+def sections_json(config: Configuration, scale: float) -> List[Dict[str, float]]:
+    """Return the sections of a configuration as ``cdsm fk`` prints them.
+
+    Parameters
+    ----------
+    config : Configuration
+        One configuration, fields of shape (n_sections,).
+    scale : float
+        Size of the printed length unit [m] (1 for m, 1e-3 for mm).
+
+    Returns
+    -------
+    list of dict
+        Per section: ``arc_length`` [unit], ``curvature`` [1/unit], ``bending_plane`` and
+        ``bend_angle`` [rad].
+    """
+    return [{
+        'arc_length': float(config.arc_length[k] / scale),
+        'curvature': float(config.curvature[k] * scale),
+        'bending_plane': float(config.bending_plane[k]),
+        'bend_angle': float(config.bend_angle[k]),
+    } for k in range(config.n_sections)]
+
+
+def tip_json(tip: np.ndarray, scale: float) -> Dict[str, List[float]]:
+    """Return a tip transform (4, 4) [m] as ``cdsm fk`` prints it.
+
+    ``position`` in the unit of size ``scale`` [m], ``orientation`` a quaternion (x, y, z, w).
+    """
+    return {'position': (tip[:3, 3] / scale).tolist(),
+            'orientation': matrix_to_quaternion(tip[:3, :3]).tolist()}

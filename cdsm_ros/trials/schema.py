@@ -31,11 +31,27 @@ File schema (``config/trials/*.yaml``)
           count: 10
           seed: 0
           fraction: 1.0                   #   of the angle range, around its middle (0, 1]
+      - tip: [x, y, z]                    # a tip position (base frame) -> cable lengths
+      - tip:                              # or a tip pose
+          position: [x, y, z]
+          orientation: [qx, qy, qz, qw]   #   quaternion, normalised (not all zero)
+      - tip_path: [[x, y, z], ...]        # tip positions in order, one step each (>= 1)
+      - tip_path:                         # or a circle of tip positions
+          circle:
+            center: [x, y, z]
+            radius: 0.01                  #   > 0, in the plane z = center[2]
+            angle: [0.0, 6.283185307179586]   # from..to around the center, from the base x
+            points: 24                    #   axis toward y; >= 2, both ends included
       # every step may also set ramp_time, hold_time (s) and repeat (>= 1)
 
-Tip-position targets (``tip: [x, y, z]``) need inverse kinematics, which the model does not
-have yet: such a step is refused with that reason. The bend targets above are the model's
-exact actuator-space inverse (:func:`~cdsm_ros.kinematics.cables.lengths_from_configuration`).
+The bend targets above are the model's exact actuator-space inverse
+(:func:`~cdsm_ros.kinematics.cables.lengths_from_configuration`). Tip targets are solved here,
+when the file is loaded (before anything moves), by :func:`cdsm_ros.tip_ik.solve_tip`: cable
+lengths inside the spool mapping's range whose tip is the target (to 1e-6 m, and 1e-6 rad
+for a pose), each solve starting from the previous step's cable lengths (smooth motion; the
+straight robot for a first step), so they play as ``cable_lengths`` steps. A target the robot
+cannot reach is refused naming the nearest reachable tip found, its distance (in the file's
+length unit) and the limit that binds there.
 
 Every target is checked against the robot (:class:`~cdsm_ros.trials.limits.TrialLimits`):
 motor angle limits, the spool's cable length range and the PCC model's validity. A refusal is
@@ -54,12 +70,14 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 import numpy as np
 
 from cdsm_ros.params.yaml import read_yaml
+from cdsm_ros.tip_ik import solve_tip
 from cdsm_ros.trials.limits import TrialLimits
 
 MOTOR_ANGLES = 'motor_angles'
 CABLE_LENGTHS = 'cable_lengths'
 #: Target keys of a step, in the order the docs list them.
-TARGET_KEYS = (MOTOR_ANGLES, CABLE_LENGTHS, 'bend', 'bending_sweep', 'circle', 'random', 'tip')
+TARGET_KEYS = (MOTOR_ANGLES, CABLE_LENGTHS, 'bend', 'bending_sweep', 'circle', 'random', 'tip',
+               'tip_path')
 STEP_KEYS = set(TARGET_KEYS) | {'ramp_time', 'hold_time', 'repeat'}
 TOP_KEYS = {'name', 'description', 'length_unit', 'angle_unit', 'ramp_time', 'hold_time',
             'repeat', 'steps'}
@@ -71,6 +89,9 @@ ANGLE_UNITS = {'rad': 1.0, 'deg': math.pi / 180.0}
 #: them stays short (measured here: 2.5 s for 10,000 generated bend or random targets, each
 #: checked against the model; 1 ms for repeats of one target).
 MAX_STEPS = 10000
+#: Options of each tip solve (:func:`~cdsm_ros.kinematics.ik.solve_cable_ik`): the restarts
+#: bind before the time does, so what a file loads to does not depend on the machine.
+TIP_SOLVE_OPTIONS: Dict[str, Any] = {'max_restarts': 10, 'time_limit': 1.0, 'seed': 0}
 
 
 class TrialError(ValueError):
@@ -217,6 +238,8 @@ class _Parser:
         if not isinstance(steps, list) or not steps:
             raise top.fail('steps', steps, 'a non-empty list of steps')
         self.steps = steps
+        #: Cable lengths [m] of the last step parsed: where a tip solve starts.
+        self.last_lengths: Optional[np.ndarray] = None
 
     def parse(self) -> List[Step]:
         once: List[Step] = []
@@ -231,6 +254,15 @@ class _Parser:
                                        ('points', 10 if key == 'bending_sweep' else 24, 2))
             raw = value.get(field, default)
             return f'{key}.{field}', raw, _count(where, f'{key}.{field}', raw, minimum)
+        if key == 'tip_path' and isinstance(value, list):
+            if not value:
+                raise where.fail(key, value, 'a non-empty list of tip positions [x, y, z] '
+                                 f'[{self.lu_name}], or {{circle: ...}}')
+            return key, f'{len(value)} points', len(value)
+        if key == 'tip_path' and isinstance(value, dict) \
+                and isinstance(value.get('circle'), dict):
+            raw = value['circle'].get('points', 24)
+            return 'tip_path.circle.points', raw, _count(where, 'tip_path.circle.points', raw, 2)
         return key, value, 1
 
     def _step(self, i: int, raw: Any, before: int) -> List[Step]:
@@ -268,6 +300,7 @@ class _Parser:
                                    if len(targets) > 1 else '')
             angles, lengths = self._check(where, kind, values, note, shown, label)
             steps.append(Step(i, label, kind, angles, lengths, ramp, hold))
+        self.last_lengths = steps[-1].lengths
         return steps * repeat
 
     # --- target kinds: each returns [(kind, values in SI, description for messages)] -------
@@ -281,8 +314,88 @@ class _Parser:
         return [(CABLE_LENGTHS, v, None, value)]
 
     def _tip(self, where: _Where, value: Any):
-        raise where.fail('tip', value, 'tip-position targets need inverse kinematics, which '
-                         'this version does not have; use bend, cable_lengths or motor_angles')
+        rule = (f'[x, y, z] in {self.lu_name}, or {{position: [x, y, z], orientation: [qx, '
+                'qy, qz, qw]}')
+        orientation = None
+        if isinstance(value, dict):
+            spec = self._mapping(where, 'tip', value, {'position', 'orientation'})
+            if 'position' not in spec:
+                raise where.fail('tip.position', None, f'required: {rule}')
+            position = _vector(where, 'tip.position', spec['position'], 3, self.lu_name)
+            if 'orientation' in spec:
+                q = _vector(where, 'tip.orientation', spec['orientation'], 4,
+                            'quaternion x, y, z, w')
+                if not np.linalg.norm(q) > 1e-9:
+                    raise where.fail('tip.orientation', spec['orientation'],
+                                     'a quaternion [qx, qy, qz, qw] of non-zero norm')
+                orientation = q / np.linalg.norm(q)
+        elif isinstance(value, (list, tuple)):
+            position = _vector(where, 'tip', value, 3, self.lu_name)
+        else:
+            raise where.fail('tip', value, rule)
+        return [self._tip_target(where, 'tip', value, position * self.lu, orientation,
+                                 self.last_lengths)]
+
+    def _tip_path(self, where: _Where, value: Any):
+        key = 'tip_path'
+        if isinstance(value, list):
+            points = [_vector(where, f'{key}[{n}]', p, 3, self.lu_name) * self.lu
+                      for n, p in enumerate(value)]
+        else:
+            spec = self._mapping(where, key, value, {'circle'})
+            if 'circle' not in spec:
+                raise where.fail(key, value, f'a list of tip positions [x, y, z] '
+                                 f'[{self.lu_name}], or {{circle: {{center, radius, angle, '
+                                 'points}}')
+            points = self._tip_circle(where, spec['circle'])
+        out = []
+        start = self.last_lengths
+        for n, position in enumerate(points, start=1):
+            shown = (position / self.lu).tolist()
+            target = self._tip_target(where, f'{key} (point {n}/{len(points)})', shown,
+                                      position, None, start)
+            start = target[1]                     # follow: each from the previous solution
+            out.append(target)
+        return out
+
+    def _tip_circle(self, where: _Where, value: Any) -> List[np.ndarray]:
+        key = 'tip_path.circle'
+        spec = self._mapping(where, key, value, {'center', 'radius', 'angle', 'points'})
+        for field in ('center', 'radius'):
+            if field not in spec:
+                raise where.fail(f'{key}.{field}', None, f'required (in {self.lu_name})')
+        center = _vector(where, f'{key}.center', spec['center'], 3, self.lu_name) * self.lu
+        radius = _number(where, f'{key}.radius', spec['radius'], 0.0, strict=True,
+                         unit=f' {self.lu_name}') * self.lu
+        full_turn = [0.0, 2 * math.pi / self.au]
+        a0, a1 = _range_or_max(where, f'{key}.angle', spec.get('angle', full_turn), self.au,
+                               self.au_name, pair=True, allow_max=False)
+        points = _count(where, f'{key}.points', spec.get('points', 24), 2)
+        return [center + radius * np.array([math.cos(a), math.sin(a), 0.0])
+                for a in np.linspace(a0, a1, points)]
+
+    def _tip_target(self, where: _Where, field: str, shown: Any, position: np.ndarray,
+                    orientation: Optional[np.ndarray], start: Optional[np.ndarray]):
+        """Solve one tip target [m] into cable lengths; refuse it if it is not reachable."""
+        spool = self.limits.spool
+        try:
+            solution = solve_tip(self.limits.model, spool, position, orientation, start,
+                                 list(spool.names), **TIP_SOLVE_OPTIONS)
+        except ValueError as exc:
+            raise where.fail(field, shown, f'the tip solve refuses it: {exc}') from None
+        if not solution.reachable:
+            unit = self.lu_name
+            nearest = [float(f'{v:.6g}') for v in solution.tip_position / self.lu]
+            distance = solution.result.distance / self.lu
+            what, turn = 'position', ''
+            if orientation is not None:
+                what = 'pose'
+                turn = f' and {solution.result.orientation_residual:.6g} rad turned'
+            raise where.fail(field, shown, f'a tip {what} the robot can reach; the nearest '
+                             f'reachable tip found is {nearest} {unit}, {distance:.6g} {unit} '
+                             f'away{turn} ({solution.limit})')
+        note = f'tip {(position / self.lu).tolist()} {self.lu_name}'
+        return (CABLE_LENGTHS, solution.cable_lengths, note, shown)
 
     def _mapping(self, where: _Where, key: str, value: Any, allowed: set) -> Dict[str, Any]:
         if not isinstance(value, dict):

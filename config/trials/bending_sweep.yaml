@@ -12,8 +12,12 @@
 #     bending_sweep: {bend_angle: [from, to|max], bending_plane, points, section}
 #     circle: {bend_angle: x|max, bending_plane: [from, to], points, section}
 #     random: {count, seed, fraction}     uniform motor angles inside the limits
+#     tip: [x, y, z] or {position: [x, y, z], orientation: [qx, qy, qz, qw]}   solved by
+#                                     IK into cable lengths (from the previous step's)
+#     tip_path: [[x, y, z], ...] or {circle: {center, radius, angle: [from, to], points}}
 # Every target is checked against actuation.angle_min/max, the spool length range and the PCC
-# model before anything moves; a refusal names the step, the field, the value and the rule.
+# model before anything moves; a refusal names the step, the field, the value and the rule
+# (an unreachable tip: the nearest reachable one, its distance and the limit that binds).
 name: bending_sweep
 description: Bend angle from 0 to the largest the limits allow, in bending plane 0 (Fig. 8a).
 ramp_time: 0.5
