@@ -68,8 +68,9 @@ def test_trial_missing_file_and_bad_rate(capsys, tmp_path):
 
 
 @pytest.mark.parametrize('option, value, match', [
-    ('--rate', '0', '--rate 0 is not allowed: it must be in (0, 1000] Hz'),
-    ('--rate', '5000', '--rate 5000 is not allowed: it must be in (0, 1000] Hz'),
+    ('--rate', '0', '--rate 0 is not allowed: it must be in [0.1, 1000] Hz'),
+    ('--rate', '0.05', '--rate 0.05 is not allowed: it must be in [0.1, 1000] Hz'),
+    ('--rate', '5000', '--rate 5000 is not allowed: it must be in [0.1, 1000] Hz'),
     ('--timeout', '0', '--timeout 0 is not allowed: it must be in (0, 3600] s'),
     ('--timeout', '-1', '--timeout -1 is not allowed: it must be in (0, 3600] s'),
 ])

@@ -14,8 +14,8 @@ from cdsm_ros.trials import load_trial, Schedule, TrialLimits
 #: The trial runner's parameters that --rate, --timeout and --actuator set.
 RATE, TIMEOUT = TRIAL_RUNNER['publish_rate'], TRIAL_RUNNER['start_timeout']
 ACTUATOR = TRIAL_RUNNER['actuator_name']
-#: Upper ends of those parameters' ranges [Hz], [s] (the options take (0, max]).
-MAX_RATE = RATE.maximum
+#: The range of --rate [Hz] (the parameter's), and the upper end of --timeout's (0, max] [s].
+MIN_RATE, MAX_RATE = RATE.minimum, RATE.maximum
 MAX_TIMEOUT = TIMEOUT.maximum
 
 
@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
     p.add_argument('--storage', choices=sorted(STORAGES), default=storage,
                    help=f'bag storage with --record (default: {storage})')
     p.add_argument('--rate', type=finite_float, default=RATE.default, metavar='HZ',
-                   help=f'setpoint publish rate, in (0, {MAX_RATE:g}] (default: '
+                   help=f'setpoint publish rate, in [{MIN_RATE:g}, {MAX_RATE:g}] (default: '
                         f'{RATE.default:g})')
     p.add_argument('--timeout', type=finite_float, default=TIMEOUT.default, metavar='S',
                    help='longest wait for the actuator to subscribe, in (0, '
@@ -87,9 +87,9 @@ class ProgressLine:
 def run(args: argparse.Namespace) -> int:
     """Validate, then play the trial; 0 played, 1 no actuator / failed, 2 refused."""
     params = read_params(args.params)
-    if not 0 < args.rate <= MAX_RATE:
+    if not MIN_RATE <= args.rate <= MAX_RATE:
         raise ValueError(f'--rate {args.rate:g} is not allowed: it must be in '
-                         f'(0, {MAX_RATE:g}] Hz')
+                         f'[{MIN_RATE:g}, {MAX_RATE:g}] Hz (trial_runner publish_rate)')
     if not 0 < args.timeout <= MAX_TIMEOUT:
         raise ValueError(f'--timeout {args.timeout:g} is not allowed: it must be in '
                          f'(0, {MAX_TIMEOUT:g}] s')
