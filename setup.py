@@ -40,6 +40,7 @@ setup(
             'bringup = cdsm_ros.entry:bringup',
             'trial_runner = cdsm_ros.entry:trial_runner',
             'recorder = cdsm_ros.entry:recorder',
+            'tip_controller = cdsm_ros.entry:tip_controller',
         ],
     },
 )

@@ -15,6 +15,10 @@ runner's clock, the clock of a bag's receive times) and per step its ``label``, 
 ``target`` (in the unit of its topic), ``angles_rad`` and ``ramp_begin_s``, ``ramp_end_s``,
 ``hold_begin_s``, ``hold_end_s`` [s from the start]. ``cdsm report`` takes the holds from it
 (see :func:`cdsm_ros.ros.trial_runner.schedule_json`).
+
+``tip_target_error`` (geometry_msgs/Vector3Stamped, ``base_frame``) is the target minus the
+tip [m] (the measured tip in closed loop, else the model's tip of the measured cable
+lengths): its norm is the distance to the target.
 """
 
 from typing import Dict, List, NamedTuple, Tuple
@@ -31,6 +35,11 @@ WORKSPACE_POINTS = 'workspace/points'
 WORKSPACE_MARKERS = 'workspace/markers'
 DIAGNOSTICS = '/diagnostics'
 TRIAL_SCHEDULE = 'trial/schedule'
+TIP_TARGET = 'tip_target'
+TIP_POSE_TARGET = 'tip_pose_target'
+TIP_TARGET_ERROR = 'tip_target_error'
+#: The tip as a tracker measures it (the tip controller's default ``tip_measured_topic``).
+TIP_MEASURED = 'tip_measured'
 
 #: Fields of the configuration topic, per section, in order.
 CONFIGURATION_FIELDS = ('arc_length', 'curvature', 'bending_plane', 'bend_angle')
@@ -46,21 +55,29 @@ class Topic(NamedTuple):
 
 
 _ACT, _KIN, _WS, _TRIAL = 'actuator_node', 'kinematics_node', 'workspace_node', 'trial_runner'
+_TIP = 'tip_controller'
 
 #: Every topic the suite publishes or is commanded with, in the README's order.
 TOPICS: Tuple[Topic, ...] = (
-    Topic(MOTOR_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
-    Topic(CABLE_LENGTH_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
+    # The tip controller listens to both command topics: a command that is not its own
+    # releases its target (it never fights another command source).
+    Topic(MOTOR_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT, _TIP)),
+    Topic(CABLE_LENGTH_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL, _TIP),
+          (_ACT, _TIP)),
     Topic(MOTOR_STATES, 'sensor_msgs/msg/JointState', (_ACT,), (_TRIAL,)),
-    Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN,)),
+    Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN, _TIP)),
     Topic(TIP_POSE, 'geometry_msgs/msg/PoseStamped', (_KIN,), ()),
     Topic(BACKBONE, 'nav_msgs/msg/Path', (_KIN,), ()),
     Topic(CONFIGURATION, 'sensor_msgs/msg/JointState', (_KIN,), ()),
     Topic(MARKERS, 'visualization_msgs/msg/MarkerArray', (_KIN,), ()),
     Topic(WORKSPACE_POINTS, 'sensor_msgs/msg/PointCloud2', (_WS,), ()),
     Topic(WORKSPACE_MARKERS, 'visualization_msgs/msg/MarkerArray', (_WS,), ()),
-    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', (_ACT,), (_TRIAL,)),
+    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', (_ACT, _TIP), (_TRIAL, _TIP)),
     Topic(TRIAL_SCHEDULE, 'std_msgs/msg/String', (_TRIAL,), ()),
+    Topic(TIP_TARGET, 'geometry_msgs/msg/PointStamped', ('user',), (_TIP,)),
+    Topic(TIP_POSE_TARGET, 'geometry_msgs/msg/PoseStamped', ('user',), (_TIP,)),
+    Topic(TIP_TARGET_ERROR, 'geometry_msgs/msg/Vector3Stamped', (_TIP,), ()),
+    Topic(TIP_MEASURED, 'geometry_msgs/msg/PoseStamped', ('user',), (_TIP,)),
 )
 
 #: Topic -> type (``pkg/msg/Type``) of :data:`TOPICS`: the default topic set of ``cdsm

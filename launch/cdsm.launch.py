@@ -94,11 +94,12 @@ def _nodes(context, *args, **kwargs):
         can = {'actuation.interface': 'socketcan', 'actuation.channel': channel}
         actuators = [node('motor_sim_node', [can], stop),
                      node('actuator_node', [{**can, 'actuation.simulate': False}], stop)]
-    return actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix])]
+    return actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix]),
+                        node('tip_controller', [prefix])]
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Describe the suite: actuator, simulator (optional), kinematics and workspace nodes."""
+    """Describe the suite: actuator, simulator (optional), kinematics, workspace, tip control."""
     return LaunchDescription([
         DeclareLaunchArgument('use_sim', default_value='true',
                               description='simulated drives (true) or real ones (false)'),

@@ -25,6 +25,7 @@ from cdsm_ros.ros.bringup import create_nodes, destroy_nodes, NODE_NAMES
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 from cdsm_ros.ros.runtime import NodeThreadsExecutor
+from cdsm_ros.ros.tip_controller import TipController
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 BIN = Path(sys.prefix) / 'bin'
@@ -99,6 +100,7 @@ def test_bringup_executable_stops_cleanly_on_sigint():
 #: The moments of a bringup that a signal can hit: while each node is created, and serving.
 STEPS = {'motor_sim_node': MotorSimNode.__init__, 'actuator_node': ActuatorNode.__init__,
          'kinematics_node': KinematicsNode.__init__, 'workspace_node': WorkspaceNode.__init__,
+         'tip_controller': TipController.__init__,
          'serving': NodeThreadsExecutor.spin_once}
 
 

@@ -204,7 +204,8 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, match):
 
 
 @pytest.mark.parametrize('argv', [['watch', 'nowhere'], ['watch', 'tip_pose', '--count', '0'],
-                                  ['move'], ['move', '--angles', '0', '--lengths', '0.09']])
+                                  ['move'], ['move', '--angles', '0', '--lengths', '0.09'],
+                                  ['move', '--tip', '0', '0']])
 def test_argparse_refusals_exit_2(capsys, argv):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -296,6 +297,29 @@ def test_move_timeout(suite, fast, capsys):
     assert (status, out) == (3, '')
     assert 'target not reached within 2 s: measured motor_1=0.1' in one_line(
         err, 'cdsm move: error: ')
+
+
+def test_move_tip_reached_and_refused(suite, fast, capsys):
+    enabled(capsys)
+    status, out, err = cdsm(capsys, 'move', '--tip', 20, 0, 80, '--units', 'mm')
+    assert status == 0, err
+    assert re.fullmatch(r'reached in \d+\.\d\d s: tip x=\S+ y=\S+ z=\S+ mm\n', out), out
+    tip = [float(v) for v in re.findall(r' [xyz]=(\S+)', out)]
+    assert tip == pytest.approx([20.0, 0.0, 80.0], abs=0.1)
+    kin = next(n for n in suite if n.get_name() == 'kinematics_node')
+    ends = kin.last_outputs.result.tip[:3, 3]
+    assert ends * 1e3 == pytest.approx([20.0, 0.0, 80.0], abs=0.1)
+    # Outside the workspace: refused with the nearest reachable tip; nothing moved.
+    status, out, err = cdsm(capsys, 'move', '--tip', 0.2, 0, 0.08)
+    assert (status, out) == (1, '')
+    line = one_line(err, 'cdsm move: refused: tip_target: tip target (200.00, 0.00, 80.00) mm '
+                         'is outside the workspace: the nearest reachable tip is (')
+    assert 'the robot holds where it is' in line
+    # Another frame: refused with the reason.
+    status, out, err = cdsm(capsys, 'move', '--tip', 0.0, 0.0, 0.08, '--frame', 'world')
+    assert (status, out) == (1, '')
+    assert "frame 'world' is not the base frame 'cdsm_base'" in one_line(
+        err, 'cdsm move: refused: ')
 
 
 # --- the diagnostics keys the client reads ---------------------------------------------------

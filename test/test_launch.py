@@ -38,12 +38,12 @@ testing_loader = pytest.importorskip('launch_testing.loader')
 testing_runner = pytest.importorskip('launch_testing.test_runner')
 
 LAUNCH_FILE = Path(__file__).resolve().parent.parent / 'launch' / 'cdsm.launch.py'
-NODES = {'/actuator_node', '/kinematics_node', '/workspace_node'}
+NODES = {'/actuator_node', '/kinematics_node', '/workspace_node', '/tip_controller'}
 # What the three nodes publish (the command and trial topics are only subscribed to here).
 PUBLISHED = {'/' + t.lstrip('/'): SUITE_TOPICS[t] for t in (
     'motor_states', 'cable_lengths', 'tip_pose', 'backbone', 'configuration', 'markers',
-    'workspace/points', 'workspace/markers', '/diagnostics')}
-SUBSCRIBED = {'/motor_commands', '/cable_length_commands'}
+    'workspace/points', 'workspace/markers', '/diagnostics', 'tip_target_error')}
+SUBSCRIBED = {'/motor_commands', '/cable_length_commands', '/tip_target', '/tip_pose_target'}
 #: Start-up of four processes (imports, DDS discovery) on a loaded 2-core machine [s].
 TIMEOUT = 120.0
 #: config/cdsm.yaml: every motor starts at its zero angle, every cable at its rest length [m].

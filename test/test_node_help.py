@@ -18,13 +18,13 @@ import pytest
 from ros_harness import overrides
 
 from cdsm_ros.ros import actuator_node, bringup, kinematics_node, motor_sim_node
-from cdsm_ros.ros import recorder, trial_runner, workspace_node
+from cdsm_ros.ros import recorder, tip_controller, trial_runner, workspace_node
 from cdsm_ros.ros.node_support import command_line, declare
 
 BIN = Path(sys.prefix) / 'lib' / 'cdsm_ros'
 REPO = Path(__file__).resolve().parent.parent
 NODES = ('actuator_node', 'motor_sim_node', 'kinematics_node', 'workspace_node', 'bringup',
-         'trial_runner', 'recorder')
+         'trial_runner', 'recorder', 'tip_controller')
 #: A phrase of each usage text that only that node's docstring or table has.
 WHAT = {
     'actuator_node': 'motor_commands : std_msgs/Float64MultiArray',
@@ -34,6 +34,7 @@ WHAT = {
     'bringup': 'parameters of workspace_node',
     'trial_runner': "trial_file = ''",
     'recorder': 'flush_period = 1.0',
+    'tip_controller': 'tip_pose_target : geometry_msgs/PoseStamped',
 }
 
 
@@ -144,4 +145,6 @@ def test_help_tables_are_what_the_nodes_declare(ros, tmp_path):
     bag = {'output': str(tmp_path / 'bag')}          # the constructor's: the node's default
     rec = ros.add(recorder.Recorder(bag['output'], context=ros.context))
     same(declared(rec), expected(ros, recorder.HELP_PARAMETERS['recorder']), bag)
+    tip = ros.add(tip_controller.TipController(context=ros.context))
+    same(declared(tip), expected(ros, tip_controller.HELP_PARAMETERS['tip_controller']))
     assert list(bringup.HELP_PARAMETERS) == list(bringup.NODE_NAMES)

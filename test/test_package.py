@@ -53,7 +53,7 @@ def test_launch_file_starts_installed_executables_with_known_parameters():
              and getattr(n.func, 'id', None) == 'node']
     executables = {ast.literal_eval(c.args[0]) for c in calls}
     assert executables == {'motor_sim_node', 'actuator_node', 'kinematics_node',
-                           'workspace_node'}
+                           'workspace_node', 'tip_controller'}
     assert executables <= set(console_scripts())
     params = yaml.safe_load((REPO / 'config' / 'cdsm.yaml').read_text())['/**'][
         'ros__parameters']

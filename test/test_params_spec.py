@@ -29,6 +29,7 @@ from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 from cdsm_ros.ros.recorder import Recorder
+from cdsm_ros.ros.tip_controller import TipController
 from cdsm_ros.ros.trial_runner import TrialRunner
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
@@ -64,6 +65,7 @@ STARTS = {
         context=ros.context, parameter_overrides=overrides(
             {'trial_file': str(REPO / 'config' / 'trials' / 'circle.yaml')})),
     'recorder': lambda ros, tmp: Recorder(str(tmp / 'bag'), context=ros.context),
+    'tip_controller': lambda ros, tmp: TipController(context=ros.context),
 }
 
 

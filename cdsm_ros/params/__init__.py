@@ -8,7 +8,8 @@ spec
 robot, actuation, workspace, nodes
     The tables: :data:`ROBOT` (``robot.*``), :data:`ACTUATION` (``actuation.*``),
     :data:`WORKSPACE` (``workspace.*``), and the nodes' own: :data:`FRAMES`,
-    :data:`ACTUATOR_NODE`, :data:`WORKSPACE_NODE`, :data:`TRIAL_RUNNER`, :data:`RECORDER`;
+    :data:`ACTUATOR_NODE`, :data:`WORKSPACE_NODE`, :data:`TRIAL_RUNNER`, :data:`TIP_CONTROLLER`,
+    :data:`RECORDER`;
     :data:`NODES` says which tables each node declares from.
 docs
     The README's parameter tables (``python -m cdsm_ros.params --markdown``, ``--readme``).
@@ -26,10 +27,10 @@ reads the value.
 
 from cdsm_ros.params.actuation import ACTUATION
 from cdsm_ros.params.nodes import ACTUATOR_NODE, FRAMES, NODES, RECORDER, SPECS
-from cdsm_ros.params.nodes import TRIAL_RUNNER, WORKSPACE_NODE
+from cdsm_ros.params.nodes import TIP_CONTROLLER, TRIAL_RUNNER, WORKSPACE_NODE
 from cdsm_ros.params.robot import ROBOT
 from cdsm_ros.params.spec import Param, Spec
 from cdsm_ros.params.workspace import WORKSPACE
 
 __all__ = ['ACTUATION', 'ACTUATOR_NODE', 'FRAMES', 'NODES', 'Param', 'RECORDER', 'ROBOT',
-           'SPECS', 'Spec', 'TRIAL_RUNNER', 'WORKSPACE', 'WORKSPACE_NODE']
+           'SPECS', 'Spec', 'TIP_CONTROLLER', 'TRIAL_RUNNER', 'WORKSPACE', 'WORKSPACE_NODE']

@@ -86,9 +86,45 @@ RECORDER = Spec('recorder', '', [
           'period of the flush to disk (the most a crash loses)', 's', 0.01, 3600.0),
 ])
 
+#: The tip controller's own parameters (tip targets -> cable_length_commands).
+TIP_CONTROLLER = Spec('tip_controller', '', [
+    Param('speed_limit', 'float', 0.05, 'largest tip speed of a motion (task space)', 'm/s',
+          1e-6, 10.0),
+    Param('control_rate', 'float', 50.0, 'rate of cable_length_commands while it moves',
+          'Hz', 0.1, 1000.0, read_only=True),
+    Param('tolerance', 'float', 5e-5,
+          'largest distance of the tip from the target that counts as reached', 'm', 1e-9,
+          1.0),
+    Param('tip_measured_topic', 'str', 'tip_measured',
+          'measured tip poses (geometry_msgs/PoseStamped in base_frame) for the closed loop; '
+          'empty: none (the model alone)', read_only=True),
+    Param('measured_frame', 'str', '',
+          "closed loop: frame id of tip_measured (a tracker's); empty: base_frame (with "
+          'frame_prefix)', read_only=True),
+    Param('base_in_measured_frame', 'float[]', (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+          'closed loop: pose of the robot base in measured_frame, position x, y, z [m], then '
+          'the unit quaternion qx, qy, qz, qw (the tracker registration)', read_only=True,
+          length='seven: x, y, z, qx, qy, qz, qw'),
+    Param('correction_gain', 'float', 5.0,
+          'closed loop: integral gain on the measured tip error (resolved rate); 0: no '
+          'correction', '1/s', 0.0, 1000.0),
+    Param('measurement_timeout', 'float', 0.2,
+          'closed loop: tip_measured older than this is stale and the model alone commands',
+          's', 0.001, 3600.0),
+    Param('lengths_timeout', 'float', 0.5,
+          'oldest measured cable_lengths a motion starts or goes on from', 's', 0.001,
+          3600.0),
+    Param('diagnostics_period', 'float', 1.0, 'period of its /diagnostics status', 's',
+          0.01, 3600.0, read_only=True),
+    Param('actuator_name', 'str', 'actuator_node',
+          'node name of the actuator, whose /diagnostics (lifecycle, enabled) say whether it '
+          'accepts commands', read_only=True),
+], notes='Besides these, tip_controller declares `robot.*` and the `actuation.*` parameters '
+         'of the limits (read-only), and `base_frame`, `frame_prefix`.')
+
 #: Every table, in the README's order.
 SPECS: Tuple[Spec, ...] = (ROBOT, FRAMES, ACTUATION, ACTUATOR_NODE, WORKSPACE, WORKSPACE_NODE,
-                           TRIAL_RUNNER, RECORDER)
+                           TRIAL_RUNNER, TIP_CONTROLLER, RECORDER)
 
 #: The tables each node executable declares parameters from (a test starts every node and
 #: compares what it declares with these).
@@ -99,6 +135,7 @@ NODES: Dict[str, Tuple[Spec, ...]] = {
     'workspace_node': (ROBOT, WORKSPACE, ACTUATION, FRAMES, WORKSPACE_NODE),
     'trial_runner': (TRIAL_RUNNER, ACTUATION, ROBOT),
     'recorder': (RECORDER,),
+    'tip_controller': (TIP_CONTROLLER, ACTUATION, ROBOT, FRAMES),
 }
 
 

@@ -55,4 +55,5 @@ ROBOT = Spec('robot', 'robot.', [
           f'{BACKBONE_SAMPLES_MAX}: the node keeps up with 100 Hz input)',
           minimum=1, maximum=BACKBONE_SAMPLES_MAX),
 ], notes='kinematics_node applies a change at run time (staged: see below); trial_runner '
-         'declares them read-only, actuator_node only `robot.cable_names`, read-only.')
+         'and tip_controller declare them read-only, actuator_node only '
+         '`robot.cable_names`, read-only.')

@@ -8,7 +8,8 @@ Nodes (each with its own name, all reading the same params file):
 - ``actuator_node``: motors on CAN (talking to the simulator through the virtual bus, the
   same frames as on ``can0``);
 - ``kinematics_node``: cable lengths -> tip pose, backbone, configuration, markers;
-- ``workspace_node``: ``~/compute`` workspace statistics.
+- ``workspace_node``: ``~/compute`` workspace statistics;
+- ``tip_controller``: tip targets -> cable length commands.
 
 Run it with ``ros2 run cdsm_ros bringup --ros-args --params-file config/cdsm.yaml``.
 """
@@ -22,14 +23,17 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
-from cdsm_ros.ros import actuator_node, kinematics_node, motor_sim_node, workspace_node
+from cdsm_ros.ros import actuator_node, kinematics_node, motor_sim_node, tip_controller
+from cdsm_ros.ros import workspace_node
 from cdsm_ros.ros.actuator_node import ActuatorNode
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 from cdsm_ros.ros.runtime import NodeThreadsExecutor, run
+from cdsm_ros.ros.tip_controller import TipController
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
-NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node')
+NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node',
+              'tip_controller')
 
 
 def _as_overrides(params: Mapping[str, Any]) -> List[Parameter]:
@@ -86,6 +90,7 @@ def create_nodes(params: Optional[Mapping[str, Any]] = None,
             overrides), **kwargs))
         nodes.append(KinematicsNode(parameter_overrides=_as_overrides(overrides), **kwargs))
         nodes.append(WorkspaceNode(parameter_overrides=_as_overrides(overrides), **kwargs))
+        nodes.append(TipController(parameter_overrides=_as_overrides(overrides), **kwargs))
     except BaseException:
         destroy_nodes(nodes)
         raise
@@ -102,6 +107,7 @@ def destroy_nodes(nodes: List[Node]) -> None:
 HELP_PARAMETERS = {
     **motor_sim_node.HELP_PARAMETERS, **actuator_node.HELP_PARAMETERS,
     **kinematics_node.HELP_PARAMETERS, **workspace_node.HELP_PARAMETERS,
+    **tip_controller.HELP_PARAMETERS,
 }
 
 

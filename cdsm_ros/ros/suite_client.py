@@ -31,7 +31,7 @@ import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, Vector3Stamped
 from lifecycle_msgs.srv import GetState
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import Log
@@ -51,9 +51,12 @@ from cdsm_ros.actuation.controller import RobotState
 from cdsm_ros.actuator_status import actuators_in as _actuators_in
 from cdsm_ros.actuator_status import ActuatorStatus, BusStatus, Level, LifecycleState
 from cdsm_ros.actuator_status import MotorStatus, parse_statuses, SafetyStatus
+from cdsm_ros.tip_status import parse_tip_status, TipControlState, TipControlStatus
 
 #: Node name of the actuator whose services and diagnostics the client uses.
 ACTUATOR = 'actuator_node'
+#: Node name of the tip controller that ``move_tip`` sends targets to.
+TIP_CONTROLLER = 'tip_controller'
 
 #: Keys of the per-motor status ``'<actuator>: <motor name>'`` (all of them).
 MOTOR_KEYS = MotorStatus.keys()
@@ -652,6 +655,109 @@ class SuiteClient:
                     outcome.append(v)
                 return bool(outcome)
             if self.spin_until(done, deadline):
+                return outcome[0]
+            return result('timeout')
+        finally:
+            for sub in subs:
+                self.node.destroy_subscription(sub)
+            self.node.destroy_publisher(pub)
+
+    def move_tip(self, position: Sequence[float], frame: str, timeout: float,
+                 tolerance: Optional[float] = None) -> MoveResult:
+        """Send one tip target to the tip controller and wait until it is there or refused.
+
+        Parameters
+        ----------
+        position : sequence of float, length 3
+            Target tip position [m] in ``frame``.
+        frame : str
+            ``header.frame_id`` of the target (the controller's base frame).
+        timeout : float
+            Seconds for all of it: the controller to appear, the tip to arrive.
+        tolerance : float, optional
+            Also reached once ``tip_target_error`` is within this [m] (default: only the
+            controller's own ``tolerance`` parameter, its ``reached`` state).
+
+        Returns
+        -------
+        MoveResult
+            ``names`` x, y, z and ``measured`` the tip [m] (the controller's when reached,
+            else target minus the latest ``tip_target_error``; NaN before one came);
+            ``reached`` when the controller's status for this target says ``reached``,
+            ``refused`` when it refuses, aborts or releases it (the reason), ``timeout``
+            otherwise.
+
+        Raises
+        ------
+        NoAnswer
+            No tip controller subscribed to ``tip_target``, or sent its status, within
+            ``timeout`` (nothing was published).
+        """
+        start = time.monotonic()
+        deadline = start + timeout
+        target = tuple(float(v) for v in position)
+        controller = f'{self.namespace.rstrip("/")}/{TIP_CONTROLLER}'
+        statuses: List[TipControlStatus] = []
+        errors: List[Tuple[float, float, float]] = []
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            status = parse_tip_status(msg.status, controller)
+            if status is not None:
+                statuses.append(status)
+
+        def on_error(msg: Vector3Stamped) -> None:
+            errors.append((msg.vector.x, msg.vector.y, msg.vector.z))
+            del errors[:-1]
+        pub = self.node.create_publisher(PointStamped, topics.TIP_TARGET, 10)
+        subs = [self._diagnostics_sub(on_diag),
+                self.node.create_subscription(Vector3Stamped, topics.TIP_TARGET_ERROR,
+                                              on_error, 10)]
+        try:
+            if not self.spin_until(lambda: pub.get_subscription_count() > 0, deadline):
+                raise NoAnswer(f'no {controller} subscribes to {pub.topic_name} (waited '
+                               f'{timeout:g} s): is the suite running, with its tip controller?')
+            if not self.spin_until(lambda: statuses, deadline):
+                raise NoAnswer(f'no /diagnostics status from {controller} within '
+                               f'{timeout:g} s')
+            before = statuses[-1].targets or 0
+            del statuses[:], errors[:]
+            msg = PointStamped()
+            msg.header.stamp = self.node.get_clock().now().to_msg()
+            msg.header.frame_id = frame
+            msg.point.x, msg.point.y, msg.point.z = target
+            pub.publish(msg)
+            sent = time.monotonic()
+
+            def result(outcome: str, reason: str = '',
+                       status: Optional[TipControlStatus] = None) -> MoveResult:
+                if status is not None and status.tip is not None:
+                    tip = tuple(status.tip)         # the tip the controller judged
+                elif errors:
+                    tip = tuple(t - e for t, e in zip(target, errors[-1]))
+                else:
+                    tip = (math.nan,) * 3
+                return MoveResult(outcome, reason, ('x', 'y', 'z'), tip,
+                                  time.monotonic() - sent)
+            outcome: List[MoveResult] = []
+            seen: List[bool] = []
+
+            def verdict() -> bool:
+                mine = [s for s in statuses if (s.targets or 0) > before]
+                if mine and not seen:
+                    seen.append(True)
+                    del errors[:]         # errors from before this target was taken
+                if mine:
+                    s = mine[-1]
+                    if s.state is TipControlState.REACHED:
+                        outcome.append(result('reached', status=s))
+                    elif s.state in (TipControlState.REFUSED, TipControlState.ABORTED) or (
+                            s.state is TipControlState.IDLE and s.reason):
+                        outcome.append(result('refused', s.reason or str(s.state)))
+                    elif tolerance is not None and errors and \
+                            math.dist(errors[-1], (0.0, 0.0, 0.0)) <= tolerance:
+                        outcome.append(result('reached'))
+                return bool(outcome)
+            if self.spin_until(verdict, deadline):
                 return outcome[0]
             return result('timeout')
         finally:

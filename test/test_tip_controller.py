@@ -1,0 +1,258 @@
+"""tip_controller in-process with the suite (simulated drives): targets reached, refused, held."""
+
+import uuid
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped, Vector3Stamped
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Log
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from cdsm_ros.actuation.config import ActuationConfig
+from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
+from cdsm_ros.ros.tip_controller import TipController
+from cdsm_ros.tip_motion import MotionLimits
+from cdsm_ros.tip_status import parse_tip_status, TipControlState
+
+TARGET = (0.02, 0.0, 0.08)          # the README's example
+
+
+@pytest.fixture
+def suite(ros):
+    nodes = create_nodes({'actuation.channel': f'tip_{uuid.uuid4().hex}',
+                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
+                         context=ros.context)
+    for node in nodes:
+        ros.executor.add_node(node)
+    yield nodes
+    for node in nodes:
+        ros.executor.remove_node(node)
+    destroy_nodes(nodes)
+
+
+class Probe:
+    """Publishes targets; keeps tip poses, errors, commands, statuses and warnings."""
+
+    def __init__(self, ros, nodes):
+        self.ros = ros
+        self._controller = next(n for n in nodes if isinstance(n, TipController))
+        node = ros.node('tip_probe')
+        self.tips, self.errors, self.commands, self.statuses, self.logs = [], [], [], [], []
+        self.lengths = []
+        node.create_subscription(PoseStamped, 'tip_pose', self.tips.append, 100)
+        node.create_subscription(Vector3Stamped, 'tip_target_error', self.errors.append, 100)
+        node.create_subscription(Float64MultiArray, 'cable_length_commands',
+                                 self.commands.append, 100)
+        node.create_subscription(JointState, 'cable_lengths', self.lengths.append, 100)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
+        node.create_subscription(Log, '/rosout', self.logs.append, 100)
+        self.point = node.create_publisher(PointStamped, 'tip_target', 10)
+        self.pose = node.create_publisher(PoseStamped, 'tip_pose_target', 10)
+        self.node = node
+
+    def _on_diag(self, msg):
+        status = parse_tip_status(msg.status, '/tip_controller')
+        if status is not None:
+            self.statuses.append(status)
+
+    def ready(self):
+        """Wait until the controller accepts targets: subscribed, measured lengths, active."""
+        self.ros.spin_until(lambda: self.point.get_subscription_count() > 0, 10, 'subscription')
+        self.ros.spin_until(lambda: len(self.lengths) > 2, 10, 'cable lengths')
+        controller = self.controller()
+        self.ros.spin_until(lambda: controller._ready() == '', 10, 'the actuator active')
+
+    def controller(self) -> TipController:
+        return self._controller
+
+    def send(self, xyz, frame='cdsm_base'):
+        msg = PointStamped()
+        msg.header.frame_id = frame
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
+        self.point.publish(msg)
+
+    def tip(self):
+        p = self.tips[-1].pose.position
+        return np.array([p.x, p.y, p.z])
+
+    def state(self):
+        return self.statuses[-1].state if self.statuses else None
+
+
+def test_a_target_is_reached_on_a_straight_path_within_the_limits(ros, suite):
+    probe = Probe(ros, suite)
+    probe.ready()
+    controller = probe.controller()
+    start = np.array(probe.lengths[-1].position)
+    probe.send(TARGET)
+    ros.spin_until(lambda: probe.state() is TipControlState.REACHED, 20, 'reached')
+    ros.spin_until(lambda: probe.tips and np.linalg.norm(probe.tip() - TARGET) <= 1e-4, 10,
+                   'tip_pose within 0.1 mm of the target')
+    assert np.linalg.norm(probe.tip() - TARGET) <= 1e-4
+    # The commands: a straight path in the model, no cable faster than its limit.
+    model = RobotModel.from_params({})
+    limits = MotionLimits.of(ActuationConfig.from_params({}).spool, 20.0,
+                             controller.control_rate, controller.speed_limit)
+    q = np.array([c.data for c in probe.commands])
+    assert len(q) > 5
+    steps = np.abs(np.diff(np.vstack([start, q]), axis=0))
+    assert np.all(steps <= limits.max_step + 1e-12)
+    tips = model.forward(q, backbone=False).tip[:, :3, 3]
+    a = model.forward(start, backbone=False).tip[:3, 3]
+    direction = (np.array(TARGET) - a) / np.linalg.norm(np.array(TARGET) - a)
+    off_line = np.linalg.norm(np.cross(tips - a, direction), axis=1)
+    assert off_line.max() < 1e-6
+    speeds = np.linalg.norm(np.diff(tips, axis=0), axis=1) * controller.control_rate
+    assert speeds.max() <= controller.speed_limit * (1 + 1e-6)
+    # The error topic: the target minus the model tip, its norm within the tolerance at the end.
+    assert probe.errors
+    last = probe.errors[-1]
+    assert last.header.frame_id == 'cdsm_base'
+    assert np.linalg.norm([last.vector.x, last.vector.y, last.vector.z]) <= \
+        controller.tolerance
+    assert probe.statuses[-1].target == pytest.approx(TARGET)
+    assert probe.statuses[-1].path == 'straight' and probe.statuses[-1].mode == 'model'
+
+
+def test_a_target_in_another_frame_is_refused_with_the_reason(ros, suite):
+    probe = Probe(ros, suite)
+    probe.ready()
+    probe.send(TARGET, frame='world')
+    ros.spin_until(lambda: probe.state() is TipControlState.REFUSED, 10, 'refused')
+    assert "'world'" in probe.statuses[-1].reason and 'cdsm_base' in probe.statuses[-1].reason
+    assert not probe.commands
+
+
+def test_an_unreachable_target_is_refused_with_the_nearest_point_and_no_motion(ros, suite):
+    probe = Probe(ros, suite)
+    probe.ready()
+    before = np.array(probe.lengths[-1].position)
+    probe.send((0.2, 0.0, 0.08))
+    ros.spin_until(lambda: probe.state() is TipControlState.REFUSED, 10, 'refused')
+    reason = probe.statuses[-1].reason
+    assert '(200.00, 0.00, 80.00) mm' in reason and 'nearest reachable tip' in reason
+    ros.spin_until(lambda: any('nearest reachable tip' in m.msg and m.level == Log.WARN
+                               for m in probe.logs), 10, 'the warning on /rosout')
+    n = len(probe.lengths)
+    ros.spin_until(lambda: len(probe.lengths) > n + 20, 10, 'more cable lengths')
+    assert not probe.commands
+    np.testing.assert_allclose(probe.lengths[-1].position, before, atol=1e-9)
+
+
+def test_a_new_target_replaces_the_old_and_another_command_releases_it(ros, suite):
+    probe = Probe(ros, suite)
+    probe.ready()
+    probe.send((0.0, 0.02, 0.08))
+    ros.spin_until(lambda: probe.commands, 10, 'the first command')
+    probe.send(TARGET)
+    ros.spin_until(lambda: probe.state() is TipControlState.REACHED
+                   and probe.statuses[-1].target == pytest.approx(TARGET), 20, 'reached')
+    assert probe.statuses[-1].targets == 2
+    # Another node's command releases the target (the controller does not fight it).
+    pub = probe.node.create_publisher(Float64MultiArray, 'motor_commands', 10)
+    ros.spin_until(lambda: pub.get_subscription_count() >= 2, 10, 'subscribers')
+    pub.publish(Float64MultiArray(data=[0.0, 0.0, 0.0]))
+    ros.spin_until(lambda: probe.state() is TipControlState.IDLE, 10, 'released')
+    assert 'released' in probe.statuses[-1].reason
+
+
+def test_a_pose_target_with_a_bad_quaternion_is_refused(ros, suite):
+    probe = Probe(ros, suite)
+    probe.ready()
+    msg = PoseStamped()
+    msg.header.frame_id = 'cdsm_base'
+    msg.pose.position.z = 0.08
+    msg.pose.orientation.w = 0.5
+    probe.pose.publish(msg)
+    ros.spin_until(lambda: probe.state() is TipControlState.REFUSED, 10, 'refused')
+    assert 'norm 0.5' in probe.statuses[-1].reason
+
+
+def test_no_target_is_accepted_without_an_actuator(ros):
+    controller = ros.add(TipController(context=ros.context))
+    probe = Probe(ros, [controller])
+    ros.spin_until(lambda: probe.point.get_subscription_count() > 0, 10, 'subscription')
+    probe.send(TARGET)
+    ros.spin_until(lambda: probe.state() is TipControlState.REFUSED, 10, 'refused')
+    assert 'no /diagnostics from the actuator' in probe.statuses[-1].reason
+    assert controller.refused == 1 and not probe.commands
+
+
+class Tracker:
+    """A test tracker: the tip of a robot 5 % off the model (cable offset), from cable_lengths."""
+
+    def __init__(self, ros, frame='cdsm_base', base_in_frame=np.eye(4)):
+        self.true = RobotModel.from_params({'robot.cable_offset': [0.021]})
+        self.on = True
+        self.last = None
+        node = ros.node('tracker')
+        self.pub = node.create_publisher(PoseStamped, 'tip_measured', 10)
+        self.frame, self.base_in_frame = frame, base_in_frame
+        node.create_subscription(JointState, 'cable_lengths', self._on_lengths, 10)
+
+    def _on_lengths(self, msg):
+        if not self.on:
+            return
+        tip = self.true.forward(np.array(msg.position), backbone=False).tip
+        self.last = tip[:3, 3]
+        p = (self.base_in_frame @ np.append(self.last, 1.0))[:3]
+        out = PoseStamped()
+        out.header.stamp, out.header.frame_id = msg.header.stamp, self.frame
+        out.pose.position.x, out.pose.position.y, out.pose.position.z = (float(v) for v in p)
+        out.pose.orientation.w = 1.0
+        self.pub.publish(out)
+
+
+@pytest.fixture
+def closed_suite(ros):
+    # The tracker's frame: the base 0.6 m away, upside down (180 deg about x).
+    nodes = create_nodes({'actuation.channel': f'tip_{uuid.uuid4().hex}',
+                          'workspace.samples': 2000, 'workspace.compute_on_start': False,
+                          'measured_frame': 'tracker',
+                          'base_in_measured_frame': [0.1, -0.05, 0.6, 1.0, 0.0, 0.0, 0.0]},
+                         context=ros.context)
+    for node in nodes:
+        ros.executor.add_node(node)
+    yield nodes
+    for node in nodes:
+        ros.executor.remove_node(node)
+    destroy_nodes(nodes)
+
+
+def test_the_closed_loop_corrects_a_model_mismatch_and_falls_back_when_stale(
+        ros, closed_suite):
+    base_in_tracker = np.eye(4)
+    base_in_tracker[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    base_in_tracker[:3, 3] = [0.1, -0.05, 0.6]
+    tracker = Tracker(ros, 'tracker', base_in_tracker)
+    probe = Probe(ros, closed_suite)
+    probe.ready()
+    controller = probe.controller()
+    ros.spin_until(lambda: tracker.last is not None, 10, 'the tracker')
+    probe.send(TARGET)
+    ros.spin_until(lambda: probe.state() is TipControlState.REACHED, 20, 'reached')
+    assert probe.statuses[-1].mode == 'closed loop'
+    # The true tip is there; the model's is not (the mismatch, corrected in cable space).
+    ros.spin_until(lambda: np.linalg.norm(tracker.last - TARGET) <= controller.tolerance, 10,
+                   'the true tip at the target')
+    assert np.linalg.norm(probe.tip() - TARGET) > 2e-4        # tip_pose: the model's
+    assert np.any(np.abs(controller.correction.offset) > 1e-5)
+    # The tracker stops: the model alone commands, said on /rosout and in the status.
+    tracker.on = False
+    ros.spin_until(lambda: probe.statuses[-1].mode == 'model', 10, 'the fallback')
+    ros.spin_until(lambda: any('tip_measured stale' in m.msg and m.level == Log.WARN
+                               for m in probe.logs), 10, 'the fallback warning')
+    held = controller.correction.offset.copy()
+    n = len(probe.lengths)
+    ros.spin_until(lambda: len(probe.lengths) > n + 20, 10, 'more cable lengths')
+    np.testing.assert_array_equal(controller.correction.offset, held)   # kept, no jump
+    assert np.linalg.norm(tracker.true.forward(np.array(probe.lengths[-1].position),
+                                               backbone=False).tip[:3, 3] - TARGET) <= 1e-4
+    # A measurement in another frame is not used.
+    tracker.on, tracker.frame = True, 'cdsm_base'
+    ros.spin_until(lambda: any("frame 'cdsm_base', expected 'tracker'" in m.msg
+                               for m in probe.logs), 10, 'the frame warning')
+    assert probe.statuses[-1].mode == 'model'
