@@ -90,7 +90,9 @@ def test_trial_recorded_and_reported(suite, tmp_path):
         msgs = {}
         for conn, t, raw in reader.messages():
             msgs.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype)))
-    assert {t: len(v) for t, v in msgs.items()} == counts
+    # A topic recorded without a message (tip_target_error: the tip controller is idle) has
+    # a connection but no entry to read back.
+    assert {t: len(v) for t, v in msgs.items()} == {t: n for t, n in counts.items() if n}
     assert len(msgs['/motor_commands']) + len(msgs['/cable_length_commands']) \
         == runner.published
     assert len(msgs['/cable_length_commands']) > 0 and len(msgs['/motor_commands']) > 0
@@ -107,7 +109,7 @@ def test_trial_recorded_and_reported(suite, tmp_path):
         for _, channel, _, msg in make_reader(
                 f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             decoded.setdefault(channel.topic, []).append(msg)
-    assert {t: len(v) for t, v in decoded.items()} == counts
+    assert {t: len(v) for t, v in decoded.items()} == {t: n for t, n in counts.items() if n}
     assert [stamp_ns(m) for m in decoded['/tip_pose']] == bag_tips
 
     # The report's numbers are the numbers of the recorded messages.
