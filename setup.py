@@ -41,6 +41,7 @@ setup(
             'trial_runner = cdsm_ros.entry:trial_runner',
             'recorder = cdsm_ros.entry:recorder',
             'tracker_sim_node = cdsm_ros.entry:tracker_sim_node',
+            'tip_controller = cdsm_ros.entry:tip_controller',
         ],
     },
 )

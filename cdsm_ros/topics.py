@@ -19,6 +19,10 @@ runner's clock, the clock of a bag's receive times) and per step its ``label``, 
 ``tip_measured`` is the tip as a tracker measures it, in the tracker's frame (not the base):
 from a real tracker's driver, or from the twin's ``tracker_sim_node`` (its ``tracker.topic``
 parameter, whose default this is; see :mod:`cdsm_ros.twin`).
+
+``tip_target_error`` (geometry_msgs/Vector3Stamped, ``base_frame``) is the target minus the
+tip [m] (the measured tip in closed loop, else the model's tip of the measured cable
+lengths): its norm is the distance to the target.
 """
 
 from typing import Dict, List, NamedTuple, Tuple
@@ -35,7 +39,11 @@ WORKSPACE_POINTS = 'workspace/points'
 WORKSPACE_MARKERS = 'workspace/markers'
 DIAGNOSTICS = '/diagnostics'
 TRIAL_SCHEDULE = 'trial/schedule'
-#: The default ``tracker.topic``: the tip as a tracker measures it (the twin's simulated one).
+TIP_TARGET = 'tip_target'
+TIP_POSE_TARGET = 'tip_pose_target'
+TIP_TARGET_ERROR = 'tip_target_error'
+#: The tip as a tracker measures it: the tip controller's default ``tip_measured_topic``
+#: and the default ``tracker.topic`` of the twin's simulated tracker.
 TIP_MEASURED = 'tip_measured'
 
 #: Fields of the configuration topic, per section, in order.
@@ -53,23 +61,30 @@ class Topic(NamedTuple):
 
 _ACT, _KIN, _WS, _TRIAL = 'actuator_node', 'kinematics_node', 'workspace_node', 'trial_runner'
 _TRACKER = 'tracker_sim_node'
+_TIP = 'tip_controller'
 
 #: Every topic the suite publishes or is commanded with, in the README's order.
 TOPICS: Tuple[Topic, ...] = (
-    Topic(MOTOR_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
-    Topic(CABLE_LENGTH_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT,)),
+    # The tip controller listens to both command topics: a command that is not its own
+    # releases its target (it never fights another command source).
+    Topic(MOTOR_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL), (_ACT, _TIP)),
+    Topic(CABLE_LENGTH_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL, _TIP),
+          (_ACT, _TIP)),
     Topic(MOTOR_STATES, 'sensor_msgs/msg/JointState', (_ACT,), (_TRIAL, _TRACKER)),
-    Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN,)),
+    Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN, _TIP)),
     Topic(TIP_POSE, 'geometry_msgs/msg/PoseStamped', (_KIN,), ()),
     Topic(BACKBONE, 'nav_msgs/msg/Path', (_KIN,), ()),
     Topic(CONFIGURATION, 'sensor_msgs/msg/JointState', (_KIN,), ()),
     Topic(MARKERS, 'visualization_msgs/msg/MarkerArray', (_KIN,), ()),
     Topic(WORKSPACE_POINTS, 'sensor_msgs/msg/PointCloud2', (_WS,), ()),
     Topic(WORKSPACE_MARKERS, 'visualization_msgs/msg/MarkerArray', (_WS,), ()),
-    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', (_ACT,), (_TRIAL,)),
+    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', (_ACT, _TIP), (_TRIAL, _TIP)),
     Topic(TRIAL_SCHEDULE, 'std_msgs/msg/String', (_TRIAL,), ()),
+    Topic(TIP_TARGET, 'geometry_msgs/msg/PointStamped', ('user',), (_TIP,)),
+    Topic(TIP_POSE_TARGET, 'geometry_msgs/msg/PoseStamped', ('user',), (_TIP,)),
+    Topic(TIP_TARGET_ERROR, 'geometry_msgs/msg/Vector3Stamped', (_TIP,), ()),
     # A real tracker's driver publishes it ('user'); the twin's tracker_sim_node simulates one.
-    Topic(TIP_MEASURED, 'geometry_msgs/msg/PoseStamped', ('user', _TRACKER), ()),
+    Topic(TIP_MEASURED, 'geometry_msgs/msg/PoseStamped', ('user', _TRACKER), (_TIP,)),
 )
 
 #: Topic -> type (``pkg/msg/Type``) of :data:`TOPICS`: the default topic set of ``cdsm

@@ -100,7 +100,8 @@ def _nodes(context, *args, **kwargs):
         can = {'actuation.interface': 'socketcan', 'actuation.channel': channel}
         actuators = [node('motor_sim_node', [can], stop),
                      node('actuator_node', [{**can, 'actuation.simulate': False}], stop)]
-    nodes = actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix])]
+    nodes = actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix]),
+                         node('tip_controller', [prefix])]
     if twin:
         # The twin's file after the suite's: the true robot's values win.
         nodes.append(node('tracker_sim_node', [os.path.abspath(twin)]))
@@ -108,7 +109,7 @@ def _nodes(context, *args, **kwargs):
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Describe the suite: actuator, simulator (optional), kinematics, workspace, twin."""
+    """Describe the suite: actuator, simulator, kinematics, workspace, tip control, twin."""
     return LaunchDescription([
         DeclareLaunchArgument('use_sim', default_value='true',
                               description='simulated drives (true) or real ones (false)'),
