@@ -414,3 +414,15 @@ def differences(true_params: Mapping[str, Any],
             delta = np.degrees(true - configured)
         out[f'{name} [{unit}]'] = [round(float(v), 3) for v in delta]
     return out
+
+
+def closed_loop_params(settings: TrackerSettings) -> Dict[str, Any]:
+    """Return the tip controller's closed-loop parameters that follow a twin's tracker.
+
+    The tip controller then reads the twin's measurements: ``tip_measured_topic`` is the
+    tracker's topic, ``measured_frame`` its frame, and ``base_in_measured_frame`` the
+    tracker's ``base_to_tracker`` (the pose of the robot base in the tracker frame).
+    """
+    return {'tip_measured_topic': settings.topic, 'measured_frame': settings.frame_id,
+            'base_in_measured_frame': [float(v) for v in
+                                       matrix_to_pose(settings.base_to_tracker)]}

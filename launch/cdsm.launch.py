@@ -27,7 +27,8 @@ autostart : bool (default true)
 twin : path (default '': no twin)
     Params file of a twin (``config/twin.yaml``): starts ``tracker_sim_node`` with the
     params file and then this one, a true robot whose parameters differ from the model's
-    and a simulated tracker that publishes its tip on ``tip_measured``.
+    and a simulated tracker that publishes its tip on ``tip_measured``; the tip controller
+    closes its loop on that tracker.
 
 When a CAN node (the actuator, or the simulator process) exits, the whole launch shuts
 down: a robot whose driver died must not go on looking alive (respawning it would re-arm
@@ -49,6 +50,9 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
+
+from cdsm_ros.params.file import load_params
+from cdsm_ros.twin import closed_loop_params, TrackerSettings
 
 _TRUE = ('true', '1', 'yes', 'on')
 
@@ -100,8 +104,13 @@ def _nodes(context, *args, **kwargs):
         can = {'actuation.interface': 'socketcan', 'actuation.channel': channel}
         actuators = [node('motor_sim_node', [can], stop),
                      node('actuator_node', [{**can, 'actuation.simulate': False}], stop)]
+    closed_loop = {}
+    if twin:
+        # The tip controller closes its loop on the twin's tracker (topic, frame, mount).
+        closed_loop = closed_loop_params(TrackerSettings.from_params(
+            load_params(os.path.abspath(twin), 'tracker_sim_node')))
     nodes = actuators + [node('kinematics_node', [prefix]), node('workspace_node', [prefix]),
-                         node('tip_controller', [prefix])]
+                         node('tip_controller', [{**prefix, **closed_loop}])]
     if twin:
         # The twin's file after the suite's: the true robot's values win.
         nodes.append(node('tracker_sim_node', [os.path.abspath(twin)]))

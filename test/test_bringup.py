@@ -29,6 +29,7 @@ from cdsm_ros.ros.tip_controller import TipController
 from cdsm_ros.ros.workspace_node import WorkspaceNode
 
 BIN = Path(sys.prefix) / 'bin'
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -76,6 +77,22 @@ def test_motor_command_to_tip_pose(ros, suite):
     p = tips[stamp].pose.position
     assert_allclose([p.x, p.y, p.z], model.forward(measured, backbone=False).tip[:3, 3],
                     atol=1e-12)
+
+
+def test_with_a_twin_the_tip_controller_closes_its_loop_on_the_twins_tracker(ros):
+    nodes = create_nodes({'actuation.channel': f'bringup_{uuid.uuid4().hex}',
+                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
+                         context=ros.context, twin=str(REPO / 'config' / 'twin.yaml'))
+    try:
+        tip = next(n for n in nodes if isinstance(n, TipController))
+        tracker = next(n for n in nodes if n.get_name() == 'tracker_sim_node')
+        assert tip.get_parameter('tip_measured_topic').value == tracker.settings.topic
+        assert tip.get_parameter('measured_frame').value == tracker.settings.frame_id
+        # config/twin.yaml mounts the tracker over the robot: [0.1, -0.05, 0.6, 1, 0, 0, 0].
+        assert_allclose(tip.get_parameter('base_in_measured_frame').value,
+                        [0.1, -0.05, 0.6, 1.0, 0.0, 0.0, 0.0], atol=1e-12)
+    finally:
+        destroy_nodes(nodes)
 
 
 def test_workspace_service_under_bringup(ros, suite):

@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from cdsm_ros.actuation.config import DEFAULTS as ACTUATION_DEFAULTS
+from cdsm_ros.params.file import load_params
 from cdsm_ros.ros import actuator_node, kinematics_node, motor_sim_node, tip_controller
 from cdsm_ros.ros import workspace_node
 from cdsm_ros.ros.actuator_node import ActuatorNode
@@ -34,6 +35,7 @@ from cdsm_ros.ros.runtime import NodeThreadsExecutor, run
 from cdsm_ros.ros.tip_controller import TipController
 from cdsm_ros.ros.tracker_sim_node import TrackerSimNode
 from cdsm_ros.ros.workspace_node import WorkspaceNode
+from cdsm_ros.twin import closed_loop_params, TrackerSettings
 
 NODE_NAMES = ('motor_sim_node', 'actuator_node', 'kinematics_node', 'workspace_node',
               'tip_controller')
@@ -75,7 +77,8 @@ def create_nodes(params: Optional[Mapping[str, Any]] = None,
     twin : str, optional
         Params file of the twin (``config/twin.yaml``): adds ``tracker_sim_node``, which
         reads it on top of the suite's params file (without the ``params`` overrides: the
-        true robot's values are the twin file's).
+        true robot's values are the twin file's); the tip controller closes its loop on
+        that tracker (:func:`cdsm_ros.twin.closed_loop_params`).
 
     Returns
     -------
@@ -97,7 +100,12 @@ def create_nodes(params: Optional[Mapping[str, Any]] = None,
             overrides), **kwargs))
         nodes.append(KinematicsNode(parameter_overrides=_as_overrides(overrides), **kwargs))
         nodes.append(WorkspaceNode(parameter_overrides=_as_overrides(overrides), **kwargs))
-        nodes.append(TipController(parameter_overrides=_as_overrides(overrides), **kwargs))
+        tip = dict(overrides)
+        if twin:
+            # The tip controller closes its loop on the twin's tracker (topic, frame, mount).
+            tip.update(closed_loop_params(TrackerSettings.from_params(
+                load_params(twin, 'tracker_sim_node'))))
+        nodes.append(TipController(parameter_overrides=_as_overrides(tip), **kwargs))
         if twin:
             nodes.append(TrackerSimNode(cli_args=['--ros-args', '--params-file', str(twin)],
                                         **kwargs))
