@@ -1,5 +1,6 @@
 """tip_controller in-process with the suite (simulated drives): targets reached, refused, held."""
 
+from pathlib import Path
 import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -12,12 +13,16 @@ from std_msgs.msg import Float64MultiArray
 
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.kinematics.model import RobotModel
+from cdsm_ros.params.file import load_params
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
 from cdsm_ros.ros.tip_controller import TipController
+from cdsm_ros.tip_ik import solve_tip
 from cdsm_ros.tip_motion import MotionLimits
 from cdsm_ros.tip_status import parse_tip_status, TipControlState
+from cdsm_ros.twin import TrueRobot
 
 TARGET = (0.02, 0.0, 0.08)          # the README's example
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -256,3 +261,51 @@ def test_the_closed_loop_corrects_a_model_mismatch_and_falls_back_when_stale(
     ros.spin_until(lambda: any("frame 'cdsm_base', expected 'tracker'" in m.msg
                                for m in probe.logs), 10, 'the frame warning')
     assert probe.statuses[-1].mode == 'model'
+
+
+def test_on_the_twin_the_closed_loop_brings_the_true_tip_within_half_a_millimetre(ros):
+    # The twin of config/twin.yaml (offset, rest lengths, radii 5 % off, zero angles a few
+    # degrees, tracker noise 0.2 mm, an overhead tracker): open loop, the model's solution
+    # puts the true tip millimetres away; the closed loop on tip_measured brings it within
+    # 0.5 mm (how fast: bench/bench_tip_control.py), the motors within their velocity limit.
+    twin = REPO / 'config' / 'twin.yaml'
+    true = TrueRobot.from_params({**load_params(REPO / 'config' / 'cdsm.yaml',
+                                                'tracker_sim_node'),
+                                  **load_params(twin, 'tracker_sim_node')})
+    model, config = RobotModel.from_params({}), ActuationConfig.from_params({})
+    open_loop = solve_tip(model, config.spool, TARGET)
+    open_error = np.linalg.norm(true.tip_in_base(
+        config.spool.lengths_to_angles(open_loop.cable_lengths))[:3, 3] - TARGET)
+    assert open_error > 2e-3
+    nodes = create_nodes({'actuation.channel': f'tip_{uuid.uuid4().hex}',
+                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
+                         context=ros.context, twin=str(twin))
+    for node in nodes:
+        ros.executor.add_node(node)
+    try:
+        probe = Probe(ros, nodes)
+        states = []
+        probe.node.create_subscription(JointState, 'motor_states', states.append, 100)
+        probe.ready()
+        ros.spin_until(lambda: states, 10, 'motor states')
+        probe.send(TARGET)
+
+        def true_error():
+            return np.linalg.norm(true.tip_in_base(np.array(states[-1].position))[:3, 3]
+                                  - TARGET)
+        ros.spin_until(lambda: probe.statuses and probe.statuses[-1].mode == 'closed loop'
+                       and true_error() < 5e-4, 30, 'the true tip within 0.5 mm')
+        n = len(states)
+        ros.spin_until(lambda: len(states) > n + 50, 10, '50 more motor states')
+        assert max(true_error_of(true, s) for s in states[n:]) < 5e-4     # it stays there
+        speeds = np.abs([v for s in states for v in s.velocity])
+        assert speeds.max() <= config.velocity_limit * (1 + 1e-6)
+    finally:
+        for node in nodes:
+            ros.executor.remove_node(node)
+        destroy_nodes(nodes)
+
+
+def true_error_of(true, state) -> float:
+    """Return the distance [m] of the twin's true tip for a motor state from TARGET."""
+    return float(np.linalg.norm(true.tip_in_base(np.array(state.position))[:3, 3] - TARGET))

@@ -102,9 +102,10 @@ def create_nodes(params: Optional[Mapping[str, Any]] = None,
         nodes.append(WorkspaceNode(parameter_overrides=_as_overrides(overrides), **kwargs))
         tip = dict(overrides)
         if twin:
-            # The tip controller closes its loop on the twin's tracker (topic, frame, mount).
-            tip.update(closed_loop_params(TrackerSettings.from_params(
-                load_params(twin, 'tracker_sim_node'))))
+            # The tip controller closes its loop on the twin's tracker (topic, frame, mount),
+            # unless the overrides say otherwise.
+            tip = {**closed_loop_params(TrackerSettings.from_params(
+                load_params(twin, 'tracker_sim_node'))), **overrides}
         nodes.append(TipController(parameter_overrides=_as_overrides(tip), **kwargs))
         if twin:
             nodes.append(TrackerSimNode(cli_args=['--ros-args', '--params-file', str(twin)],
