@@ -13,7 +13,7 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 # Type-checked in `make lint` (setup.cfg [mypy]): the libraries, which do not import rclpy.
 MYPY_PATHS := cdsm_ros/kinematics cdsm_ros/actuation cdsm_ros/trials cdsm_ros/report \
-	cdsm_ros/recording cdsm_ros/params $(wildcard cdsm_ros/*.py)
+	cdsm_ros/recording cdsm_ros/params cdsm_ros/calibration $(wildcard cdsm_ros/*.py)
 
 .PHONY: setup run test lint pytest colcon-check bench soak clean help
 help:

@@ -14,12 +14,12 @@ import os
 import sys
 from typing import List, Optional
 
-from cdsm_ros.cli import actuator, move, status, watch
+from cdsm_ros.cli import actuator, calibrate, move, status, watch
 from cdsm_ros.cli import fk, run, workspace
 from cdsm_ros.cli import record, report, shapes, trial
 from cdsm_ros.entry import release
 
-SUBCOMMANDS = [fk, workspace, run, trial, record, report, shapes]
+SUBCOMMANDS = [fk, workspace, run, trial, record, report, calibrate, shapes]
 # The verbs for a running suite (no ros2 needed); watch ends with status 0 on Ctrl-C.
 SUBCOMMANDS += [status, watch, move, actuator]
 

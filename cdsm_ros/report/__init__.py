@@ -6,11 +6,11 @@ Works on bags of ``cdsm record`` and of ``ros2 bag record`` (same format). See
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import json
 import logging
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
@@ -20,7 +20,8 @@ from cdsm_ros.report.summary import commands, DEFAULT_MIN_HOLD, hold_shapes, hol
 from cdsm_ros.report.summary import schedule_holds, tip_positions, tip_summary, topic_stats
 from cdsm_ros.report.summary import tracking
 from cdsm_ros.report.tables import make_table, Table, write_csv
-from cdsm_ros.topics import CABLE_LENGTHS, MOTOR_STATES, SUITE_TOPICS, TRIAL_SCHEDULE
+from cdsm_ros.topics import CABLE_LENGTHS, MOTOR_STATES, SUITE_TOPICS, TIP_MEASURED
+from cdsm_ros.topics import TRIAL_SCHEDULE
 from cdsm_ros.trials.limits import TrialLimits
 
 _log = logging.getLogger(__name__)
@@ -93,6 +94,7 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
         holds_from = f'commands constant for at least {min_hold:g} s (--min-hold)'
     shapes = hold_shapes(bag, named, windows, limits)
     tip = tip_positions(named, limits)      # once: from cable_lengths it runs the model
+    tracked, hold_errors = tracker_error(bag, params or {}, windows)
     summary: Dict[str, Any] = {
         'bag': str(bag.path), 'storage': bag.storage, 'start_time_ns': bag.start_ns,
         'duration_s': bag.duration,
@@ -106,8 +108,10 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
                    else [float(v) for v in h['lengths']],
                    'tip_m': None if h['backbone'] is None
                    else [float(v) for v in h['backbone'][-1]],
-                   'backbone_from': h['source']}
-                  for i, (h, w, label) in enumerate(zip(shapes, windows, labels))],
+                   'backbone_from': h['source'], 'tip_error_m': err}
+                  for i, (h, w, label, err) in enumerate(zip(shapes, windows, labels,
+                                                             hold_errors))],
+        'tracker': tracked,
         'plots': {}, 'plots_skipped': {},
     }
     report.summary = summary
@@ -115,6 +119,54 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
     summary['plots'] = plots.written(report.plots)
     (out / 'summary.json').write_text(json.dumps(summary, indent=2, allow_nan=False) + '\n')
     return report
+
+
+def tracker_error(bag: BagData, params: Mapping[str, Any], windows,
+                  topic: str = TIP_MEASURED) -> Tuple[Optional[Dict[str, Any]], List[Any]]:
+    """Return the model's tip error against a tracker, overall and per hold (None: none).
+
+    The measured tip (``topic``, in the tracker frame) against the model's tip for the
+    measured motor angles (``motor_states``, through the spool mapping and the model of
+    ``params``), matched as :mod:`cdsm_ros.calibration.samples` matches them (holds only,
+    after settling). The model's tip is seen through ``tracker.base_to_tracker`` of the
+    params where they give it (a calibrated file does), else through the best rigid transform
+    (Kabsch) of the model's tips onto the tracked ones (then the error is the model's shape
+    error only). Per hold of ``windows`` (the report's): the RMS distance [m] of its samples
+    (None: no sample in it); ``holds``: the same per hold the matching found (those of the
+    schedule, else of constant commands, else of still motors).
+    """
+    from cdsm_ros.calibration.model import best_rigid_transform, CalibrationModel
+    from cdsm_ros.calibration.model import Configured
+    from cdsm_ros.calibration.samples import CalibrationError, read_samples
+    none: List[Any] = [None] * len(windows)
+    entry = bag.find(topic)
+    if entry is None:
+        return None, none
+    try:
+        samples = read_samples(bag, params, topic)
+        configured = Configured.from_params(params)
+        frame = 'tracker.base_to_tracker of the params'
+        if 'tracker.base_to_tracker' not in params:
+            base = CalibrationModel(replace(configured, base_to_tracker=np.eye(4)), [])
+            tips = base.predict(np.zeros(0), samples.angles, False).position
+            configured = replace(configured,
+                                 base_to_tracker=best_rigid_transform(tips, samples.positions))
+            frame = 'best rigid transform (no tracker.base_to_tracker in the params)'
+        model = CalibrationModel(configured, [])
+        tips = model.predict(np.zeros(0), samples.angles, False).position
+    except (CalibrationError, ValueError) as exc:
+        return {'topic': entry.topic, 'error': str(exc)}, none
+    dist = np.linalg.norm(tips - samples.positions, axis=1)
+    per = []
+    for t0, t1, _ in windows:
+        inside = (samples.times >= t0) & (samples.times <= t1)
+        per.append(float(np.sqrt(np.mean(dist[inside] ** 2))) if np.any(inside) else None)
+    holds_used = [{'begin_s': t0, 'end_s': t1,
+                   'rms_m': float(np.sqrt(np.mean(dist[samples.hold == k] ** 2)))}
+                  for k, (t0, t1) in enumerate(samples.windows) if np.any(samples.hold == k)]
+    return {'topic': entry.topic, 'frame': frame, 'samples': len(samples),
+            'rms_m': float(np.sqrt(np.mean(dist ** 2))), 'max_m': float(dist.max()),
+            'matching': list(samples.notes), 'holds': holds_used}, per
 
 
 def _plots(report: Report, named, cmds, track_series, shapes, tip,

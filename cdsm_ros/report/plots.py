@@ -240,6 +240,50 @@ def plot_workspace(result: WorkspaceResult, path: Union[str, Path]) -> Path:
     return _save(fig, path)
 
 
+def calibration_residuals(path: Path, before: Sequence[float], after: Sequence[float]) -> Path:
+    """RMS tip error [m] per hold before and after a calibration, as bars (drawn in mm)."""
+    fig = _figure((10, 4))
+    ax = fig.subplots()
+    k = np.arange(1, len(before) + 1)
+    ax.bar(k - 0.2, np.asarray(before) * MM, width=0.4, label='before (configured)')
+    ax.bar(k + 0.2, np.asarray(after) * MM, width=0.4, label='after (fitted)')
+    ax.set_xlabel('hold')
+    ax.set_ylabel('RMS tip error [mm]')
+    ax.set_title('Measured vs model tip, per hold')
+    ax.grid(True, axis='y', alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def calibration_tips(path: Path, measured: np.ndarray, before: np.ndarray,
+                     after: np.ndarray) -> Path:
+    """Measured tips and the model's before and after a calibration, (N, 3) [m] each.
+
+    In the tracker frame: 3D and the XY projection.
+    """
+    fig = _figure((11, 5))
+    ax = fig.add_subplot(1, 2, 1, projection='3d')
+    top = fig.add_subplot(1, 2, 2)
+    for pts, marker, size, color, label in (
+            (measured, '.', 4, 'k', 'measured'), (before, 'x', 12, 'tab:red', 'model before'),
+            (after, '+', 12, 'tab:green', 'model after')):
+        p = pts * MM
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], label=label, marker=marker, s=size, color=color)
+        top.scatter(p[:, 0], p[:, 1], label=label, marker=marker, s=size, color=color)
+    ax.set_xlabel('x [mm]')
+    ax.set_ylabel('y [mm]')
+    ax.set_zlabel('z [mm]')
+    _equal_3d(ax, np.concatenate([measured, before, after]) * MM)
+    ax.legend(loc='upper left', fontsize=8)
+    top.set_xlabel('x [mm]')
+    top.set_ylabel('y [mm]')
+    top.set_title('XY projection (tracker frame)')
+    top.set_aspect('equal', adjustable='datalim')
+    top.grid(True, alpha=0.3)
+    fig.suptitle('Tracked tip and model tip (tracker frame)')
+    return _save(fig, path)
+
+
 def written(paths: Dict[str, Path]) -> Dict[str, str]:
     """Plot name -> file name (for summary.json)."""
     return {k: v.name for k, v in paths.items()}

@@ -1,0 +1,63 @@
+"""End to end: the shipped calibration trial (shortened) recorded on the twin, then fitted.
+
+The suite runs in-process with the twin (config/twin.yaml: a true robot 5 % off, tracker
+noise 0.2 mm); the trial plays with the trial runner, the recorder writes the bag, and
+``cdsm calibrate`` must recover what test_calibration.py's docstring says (identifiable
+quantities within three standard errors, the residual within 1.5x the noise) and write a
+params file that loads.
+"""
+
+import json
+import uuid
+
+from conftest import DEFAULT_PARAMS, REPO
+import pytest
+from test_calibration import check_recovery, CONFIGURED, NOISE, TWIN
+import yaml
+
+from cdsm_ros.cli import main
+from cdsm_ros.params.file import load_params
+from cdsm_ros.ros.bringup import create_nodes
+from cdsm_ros.ros.recorder import Recorder
+from cdsm_ros.ros.trial_runner import TrialRunner
+from cdsm_ros.trials import parse_trial, TrialLimits
+
+TRIAL = REPO / 'config' / 'trials' / 'calibration.yaml'
+
+
+def test_calibration_trial_on_the_twin_recovers_the_true_robot(ros, tmp_path, capsys):
+    params = {**CONFIGURED, 'actuation.channel': f'cal_{uuid.uuid4().hex}',
+              'workspace.samples': 2000}
+    for node in create_nodes(params, ros.context, twin=str(TWIN)):
+        ros.add(node)
+    spec = yaml.safe_load(TRIAL.read_text())
+    spec.update(ramp_time=0.2, hold_time=0.5)            # shorter than the shipped trial
+    trial = parse_trial(spec, TrialLimits.from_params(params), 'calibration')
+    bag = tmp_path / 'cal'
+    recorder = ros.add(Recorder(str(bag), context=ros.context))
+
+    def ready():
+        recorder.discover()
+        return not recorder.missing() and '/tip_measured' in recorder.subscribed
+
+    runner = ros.add(TrialRunner(trial=trial, ready=ready, context=ros.context,
+                                 parameter_overrides=[]))
+    ros.spin_until(lambda: runner.done, timeout=90.0, what='calibration trial played')
+    assert runner.ok, runner.error
+    ros.spin_for(0.2)
+    path = recorder.close()
+    out = tmp_path / 'fitted.yaml'
+    capsys.readouterr()
+    assert main(['calibrate', str(path), '--params', str(DEFAULT_PARAMS), '--output',
+                 str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary['holds'] == len(trial.steps) and summary['times_from'] == 'header stamps'
+    assert summary['residual_after']['rms_m'] < 1.5 * NOISE
+    fitted = load_params(out, 'cdsm')
+    # The library's result of the same bag, for the standard errors and the comparison.
+    from cdsm_ros.calibration import calibrate, read_samples
+    from cdsm_ros.report.bag import read_bag
+    result = calibrate(read_samples(read_bag(path), CONFIGURED), CONFIGURED)
+    check_recovery(result)
+    assert fitted['actuation.spool_radius'] == pytest.approx(
+        result.params['actuation.spool_radius'], rel=1e-6)
