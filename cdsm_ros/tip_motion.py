@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Dict, Iterable, Optional
+from typing import Any, Dict, Iterable, Optional, Tuple
 
 import numpy as np
 
@@ -422,17 +422,21 @@ class TipCorrection:
         self.offset = np.zeros(model.geometry.n_cables)
         self.updates = 0
 
-    def update(self, lengths: np.ndarray, reference, measured, dt: float) -> np.ndarray:
+    def update(self, lengths: np.ndarray, reference, measured, dt: float,
+               box: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> np.ndarray:
         """Integrate one measurement; return the offset's change [m], shape (n_cables,).
 
         Parameters
         ----------
         lengths : numpy.ndarray, shape (n_cables,)
-            Cable lengths [m] where the Jacobian is taken (the measured ones).
+            Cable lengths [m] where the Jacobian is taken (the model's command).
         reference, measured : array-like, shape (3,)
             Where the tip should be and where it was measured [m], base frame.
         dt : float
             Time since the previous measurement [s] (capped at ``max_dt``).
+        box : (numpy.ndarray, numpy.ndarray), optional
+            Cable length range [m]: the offset stops growing where ``lengths + offset``
+            reaches it (no windup while a limit holds the true tip away from the target).
         """
         error = np.asarray(reference, dtype=float) - np.asarray(measured, dtype=float)
         _, jac = tip_jacobian_cables(lengths, self._geometry)
@@ -440,6 +444,11 @@ class TipCorrection:
         # Damped least squares: the minimum-norm cable change that moves the tip by error.
         step = j.T @ np.linalg.solve(j @ j.T + DAMPING ** 2 * np.eye(3), error)
         change = self.gain * min(max(dt, 0.0), self.max_dt) * step
-        self.offset = self.offset + change
+        offset = self.offset + change
+        if box is not None:
+            lengths = np.asarray(lengths, dtype=float)
+            offset = np.clip(lengths + offset, *box) - lengths
+            change = offset - self.offset
+        self.offset = offset
         self.updates += 1
         return change

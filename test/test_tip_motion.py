@@ -173,3 +173,16 @@ def test_a_zero_gain_corrects_nothing():
     np.testing.assert_array_equal(c.offset, 0.0)
     with pytest.raises(ValueError, match='gain'):
         TipCorrection(MODEL, -1.0, 0.5)
+
+
+def test_the_correction_does_not_wind_up_against_the_cable_box():
+    # A measured tip that stays 5 mm off (a limit holds the true tip): without the box the
+    # offset grows for ever; with it, the corrected command stops at the box.
+    lo, hi = SPOOL.length_range()
+    free, boxed = TipCorrection(MODEL, 5.0, 0.5), TipCorrection(MODEL, 5.0, 0.5)
+    for _ in range(2000):
+        free.update(REST, [0.02, 0.0, 0.08], [0.025, 0.0, 0.08], 0.02)
+        boxed.update(REST, [0.02, 0.0, 0.08], [0.025, 0.0, 0.08], 0.02, (lo, hi))
+    assert np.max(np.abs(free.offset)) > 0.05
+    assert np.all(REST + boxed.offset >= lo - 1e-15) and np.all(REST + boxed.offset <= hi + 1e-15)
+    assert np.max(np.abs(boxed.offset)) <= np.max(hi - lo)

@@ -380,7 +380,8 @@ class TipController(Node):
         if closed and self._measured_new:
             dt = (now - self._corrected_at) if self._corrected_at is not None else 0.0
             reference = self.model.forward(q_model, backbone=False).tip[:3, 3]
-            self.correction.update(q_model, reference, self._measured, dt)
+            self.correction.update(q_model, reference, self._measured, dt,
+                                   self.spool.length_range())
         self._corrected_at = now if closed else None
         self._measured_new = False
         wanted = limit_step(self._command, q_model + self.correction.offset, self.limits(),
