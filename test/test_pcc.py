@@ -166,10 +166,12 @@ def test_quaternion_round_trip(q):
 def test_one_matrix_and_a_batch_give_the_same_quaternion(q):
     # One matrix takes a float path, a batch the array path: the same answer, 180 deg too.
     r = quaternion_to_matrix(np.array(q) / np.linalg.norm(q))
-    half_turn = quaternion_to_matrix(np.array([q[0], q[1], q[2], 0.0])
-                                     / max(np.linalg.norm(q[:3]), 1e-3))
+    axis = np.array(q[:3]) if np.linalg.norm(q[:3]) > 1e-3 else np.array([1.0, 0.0, 0.0])
+    half_turn = quaternion_to_matrix(np.append(axis / np.linalg.norm(axis), 0.0))
     for m in (r, half_turn):
-        assert_allclose(matrix_to_quaternion(m), matrix_to_quaternion(m[None])[0], atol=1e-15)
+        one = matrix_to_quaternion(m)
+        assert np.all(np.isfinite(one)) and abs(np.linalg.norm(one) - 1.0) < 1e-12
+        assert_allclose(one, matrix_to_quaternion(m[None])[0], atol=1e-15)
 
 
 def test_quaternion_order_is_xyzw():
