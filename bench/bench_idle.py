@@ -3,15 +3,16 @@
 The suite is started as a new user starts it, with the default params file
 (``config/cdsm.yaml``: simulated drives in the actuator process, 100 Hz control rate):
 
-- ``separate``: ``actuator_node``, ``kinematics_node`` and ``workspace_node``, one process
-  each, as ``launch/cdsm.launch.py`` starts them (the installed executables in
-  ``lib/cdsm_ros``, ``--ros-args --params-file config/cdsm.yaml``);
+- ``separate``: ``actuator_node``, ``kinematics_node``, ``workspace_node`` and
+  ``tip_controller``, one process each, as ``launch/cdsm.launch.py`` starts them (the
+  installed executables in ``lib/cdsm_ros``, ``--ros-args --params-file config/cdsm.yaml``);
 - ``bringup``: the whole suite in one process;
 - ``baseline``: a process that only spins an empty rclpy node on a SingleThreadedExecutor.
 
 Each layout runs alone, in a private ``ROS_DOMAIN_ID`` with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a namespace of its own. Once it is up (a
-probe node got a ``tip_pose`` and the workspace's start-up cloud, or saw the empty node, and
+probe node got a ``tip_pose`` and the workspace's start-up cloud, or saw the empty node and
+the tip controller, and
 no process has a child left: the start-up computation's worker) the probe leaves, the suite is
 left alone for ``--settle`` s, then the CPU time of each process (utime + stime of all its
 threads and of its children, from ``/proc/<pid>/stat``) is taken over ``--seconds`` s of
@@ -61,7 +62,7 @@ GOAL = 10.0
 #: The processes of each layout (executable names).
 LAYOUTS: Dict[str, Sequence[str]] = {
     'baseline': ('empty_node',),
-    'separate': ('actuator_node', 'kinematics_node', 'workspace_node'),
+    'separate': ('actuator_node', 'kinematics_node', 'workspace_node', 'tip_controller'),
     'bringup': ('bringup',),
 }
 
@@ -132,9 +133,10 @@ def run_node(name: str, executor: str, args: List[str]) -> int:
                            context=None: runtime.NodeThreadsExecutor(context, factory))
     from cdsm_ros.ros.actuator_node import ActuatorNode
     from cdsm_ros.ros.kinematics_node import KinematicsNode
+    from cdsm_ros.ros.tip_controller import TipController
     from cdsm_ros.ros.workspace_node import WorkspaceNode
     node = {'actuator_node': ActuatorNode, 'kinematics_node': KinematicsNode,
-            'workspace_node': WorkspaceNode}[name]
+            'workspace_node': WorkspaceNode, 'tip_controller': TipController}[name]
     return runtime.run([node], args, command=name, executor_factory=factory)
 
 
@@ -189,7 +191,9 @@ def _children_cpu(pid: int) -> float:
 #: A tip pose needs the actuator (the lengths) and the kinematics node.
 UP_SIGNS = {'actuator_node': 'tip_pose', 'kinematics_node': 'tip_pose',
             'workspace_node': 'workspace/points', 'bringup': 'workspace/points',
-            'empty_node': 'empty_node'}
+            'empty_node': 'empty_node', 'tip_controller': 'tip_controller'}
+#: Processes that are up once their node is in the graph (they publish nothing at rest).
+UP_BY_NAME = ('empty_node', 'tip_controller')
 
 
 def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, namespace: str,
@@ -221,8 +225,8 @@ def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, namespace: str,
                               lambda m: seen.add('workspace/points'), latched)
 
     def up() -> bool:
-        if ('empty_node', namespace) in probe.get_node_names_and_namespaces():
-            seen.add('empty_node')
+        names = probe.get_node_names_and_namespaces()
+        seen.update(n for n in UP_BY_NAME if (n, namespace) in names)
         alive = {n for n, p in procs.items() if p.poll() is None}
         if alive != set(procs):
             # A process failed: wait only for what the others can show.

@@ -53,7 +53,7 @@ from typing import Deque, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, Vector3Stamped
 import numpy as np
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -106,9 +106,12 @@ def _pose_matrix(values, name: str) -> np.ndarray:
 class TipController(Node):
     """Move the tip to targets (see the module docstring)."""
 
-    #: Its executor (:func:`~cdsm_ros.ros.runtime.node_executor`): rclpy's stock one; the
-    #: control timer runs only while a target is approached or held.
-    EXECUTOR = staticmethod(SingleThreadedExecutor)
+    #: Its executor (:func:`~cdsm_ros.ros.runtime.node_executor`): at rest it only takes
+    #: cable_lengths (100 Hz), which the EventsExecutor hands over for a fraction of the
+    #: SingleThreadedExecutor's CPU (its wait-set rebuild in Python on every wake); the node
+    #: uses no guard condition or coroutine (the pinned rclpy's EventsExecutor has neither).
+    #: The control timer runs only while a target is approached or held.
+    EXECUTOR = staticmethod(EventsExecutor)
 
     def __init__(self, node_name: str = 'tip_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
