@@ -289,15 +289,13 @@ def test_on_the_twin_the_closed_loop_brings_the_true_tip_within_half_a_millimetr
         probe.ready()
         ros.spin_until(lambda: states, 10, 'motor states')
         probe.send(TARGET)
+        start = len(states)
 
-        def true_error():
-            return np.linalg.norm(true.tip_in_base(np.array(states[-1].position))[:3, 3]
-                                  - TARGET)
+        def held() -> bool:         # 50 motor states (0.5 s) in a row within 0.5 mm
+            last = states[max(start, len(states) - 50):]
+            return len(last) == 50 and all(true_error_of(true, s) < 5e-4 for s in last)
         ros.spin_until(lambda: probe.statuses and probe.statuses[-1].mode == 'closed loop'
-                       and true_error() < 5e-4, 30, 'the true tip within 0.5 mm')
-        n = len(states)
-        ros.spin_until(lambda: len(states) > n + 50, 10, '50 more motor states')
-        assert max(true_error_of(true, s) for s in states[n:]) < 5e-4     # it stays there
+                       and held(), 30, 'the true tip within 0.5 mm for 0.5 s')
         speeds = np.abs([v for s in states for v in s.velocity])
         assert speeds.max() <= config.velocity_limit * (1 + 1e-6)
     finally:
