@@ -23,20 +23,26 @@ from cdsm_ros.kinematics.rotations import matrix_to_quaternion
 from cdsm_ros.topics import configuration_names
 
 
+def _pose(position: Sequence[float], quaternion: Sequence[float]) -> Pose:
+    """Return a geometry_msgs/Pose of a position [m] and a quaternion (x, y, z, w), floats."""
+    pose = Pose()           # filled in place: a keyword constructor per field costs 3x more
+    p, o = pose.position, pose.orientation
+    p.x, p.y, p.z = position
+    o.x, o.y, o.z, o.w = quaternion
+    return pose
+
+
 def poses_from_transforms(transforms: np.ndarray) -> list:
     """Convert transforms of shape (n, 4, 4) to a list of geometry_msgs/Pose."""
-    quats = matrix_to_quaternion(transforms[:, :3, :3])
-    out = []
-    for t, q in zip(transforms, quats):
-        out.append(Pose(position=Point(x=float(t[0, 3]), y=float(t[1, 3]), z=float(t[2, 3])),
-                        orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
-                                               w=float(q[3]))))
-    return out
+    quats = matrix_to_quaternion(transforms[:, :3, :3]).tolist()
+    return [_pose(p, q) for p, q in zip(transforms[:, :3, 3].tolist(), quats)]
 
 
 def pose_stamped(transform: np.ndarray, header: Header) -> PoseStamped:
     """Convert one transform of shape (4, 4) into a PoseStamped with ``header``."""
-    return PoseStamped(header=header, pose=poses_from_transforms(transform[None])[0])
+    # One matrix takes matrix_to_quaternion's float path (the tip pose of every message).
+    return PoseStamped(header=header, pose=_pose(
+        transform[:3, 3].tolist(), matrix_to_quaternion(transform[:3, :3]).tolist()))
 
 
 def transforms_stamped(transforms: np.ndarray, header: Header, parents: Sequence[str],
