@@ -155,7 +155,7 @@ def test_refuses_a_trial_that_cannot_identify_the_parameters():
 # --- bags written here, through the CLI ---------------------------------------------------
 
 def write_bag(path, angles, hold_time=0.6, ramp_time=0.3, shift=0.0, pose_hook=None,
-              tracker=True):
+              tracker=True, storage='mcap'):
     """motor_states at 100 Hz (ramps then holds) and tip_measured of the twin at 100 Hz."""
     store = jazzy_typestore()
     js = store.types['sensor_msgs/msg/JointState']
@@ -183,7 +183,7 @@ def write_bag(path, angles, hold_time=0.6, ramp_time=0.3, shift=0.0, pose_hook=N
         ns = t0 + int(round(seconds * 1e9))
         return header(stamp=stamp(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9), frame_id='')
 
-    with BagWriter(path) as bag:
+    with BagWriter(path, storage) as bag:
         bag.add_topic('/motor_states', 'sensor_msgs/msg/JointState')
         if tracker:
             bag.add_topic('/tip_measured', 'geometry_msgs/msg/PoseStamped')
@@ -211,9 +211,10 @@ def run_cli(capsys, *args):
     return status, out.out, out.err
 
 
-def test_cli_calibrates_a_bag_writes_a_params_file_and_plots(tmp_path, capsys):
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_cli_calibrates_a_bag_writes_a_params_file_and_plots(tmp_path, capsys, storage):
     angles = hold_angles(bends=(0.0, 0.35, 0.7), planes=5)
-    bag = write_bag(tmp_path / 'bag', angles)
+    bag = write_bag(tmp_path / 'bag', angles, storage=storage)
     out, plots = tmp_path / 'fitted.yaml', tmp_path / 'plots'
     status, stdout, err = run_cli(capsys, bag, '--params', DEFAULT_PARAMS, '--output', out,
                                   '--plot', plots)
