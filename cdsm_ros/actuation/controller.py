@@ -55,8 +55,11 @@ PERIOD_WINDOW = 1000
 PERIOD_HISTORY = 6000
 #: Setpoints that may go out back to back (the token bucket's depth; the average stays at
 #: the control rate): commands at the control rate that bunch after a delay of a few periods
-#: are all sent (a simulation of jittered arrivals lost none with 4, some with 2 or 3).
-SETPOINT_BURST = 4
+#: are all sent. Measured with 500 Hz commands at a 500 Hz control rate (bench_paths --only
+#: m3 --rates 500, twice each, on this 2-core machine): 32-79 of about 1490 commands were
+#: replaced before a frame carried them with 4, 6-10 with 8. A burst of 8 setpoints for 3
+#: motors is 3.2 ms of a 1 Mbit/s bus.
+SETPOINT_BURST = 8
 #: A target the drives already have is sent again after this long [s] (10 Hz): it corrects
 #: a drive that missed a setpoint and feeds a drive-side watchdog of 0.2 s or more, without
 #: a frame per motor on every tick while the robot holds (an idle suite costs little).
