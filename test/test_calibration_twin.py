@@ -26,8 +26,13 @@ TRIAL = REPO / 'config' / 'trials' / 'calibration.yaml'
 
 
 def test_calibration_trial_on_the_twin_recovers_the_true_robot(ros, tmp_path, capsys):
+    # No tip target in a calibration trial: the tip controller's closed loop on the twin's
+    # tracker would only load the test's one executor thread (the suite gives each node its
+    # own), and late motor states there put tracked tips beside the wrong angles (seen with
+    # it: a residual of 0.35 mm against the 0.3 mm bound in 1 of 7 runs; without: 4 of 4
+    # passed).
     params = {**CONFIGURED, 'actuation.channel': f'cal_{uuid.uuid4().hex}',
-              'workspace.samples': 2000}
+              'workspace.samples': 2000, 'tip_measured_topic': ''}
     for node in create_nodes(params, ros.context, twin=str(TWIN)):
         ros.add(node)
     spec = yaml.safe_load(TRIAL.read_text())

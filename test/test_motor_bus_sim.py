@@ -457,25 +457,6 @@ def test_a_can_interface_that_does_not_open_says_how_to_fix_it():
         MotorBus([1], interface='socketcan', channel='can0')
 
 
-def test_at_rest_the_simulator_steps_only_for_its_cyclic_frames(channel, raw):
-    # Encoders at 100 Hz and heartbeats at 10 Hz, all drives due at the same instants: at
-    # rest one step per encoder instant (the 5 ms tick would take two), and a command
-    # still starts the motion at once.
-    with ODriveSimulator(IDS, channel=channel, tick=0.005, encoder_rate=100.0,
-                         heartbeat_rate=10.0) as s:
-        wait_until(lambda: raw.recv(timeout=0.1) is not None, what='a first frame')
-        steps, encoders = s.steps, s.tx_frames
-        wait_until(lambda: s.tx_frames - encoders >= 3 * 40, what='40 encoder rounds')
-        rounds = (s.tx_frames - encoders) / (3 * 1.1)     # 3 drives, +10 % heartbeats
-        assert s.steps - steps <= rounds + 2
-        raw.send(odrive.encode(1, odrive.SetAxisState(AxisState.CLOSED_LOOP_CONTROL)))
-        raw.send(odrive.encode(1, odrive.SetInputPos(0.5, 0, 0)))
-        wait_until(lambda: abs(s.motor(1).position - 0.5) < 1e-6 and s.motor(1).velocity == 0,
-                   what='the move at the drive')
-        moving = s.steps
-        assert moving - steps > rounds + 2      # it ticked while it moved
-
-
 def test_a_held_target_is_repeated_at_the_hold_rate_not_on_every_tick(channel, raw):
     # control_rate 100 Hz: while the target holds, Set_Input_Pos goes out again every
     # HOLD_REPEAT_PERIOD (10 Hz), not 100 times a second per motor.

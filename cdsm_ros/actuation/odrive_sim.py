@@ -2,12 +2,10 @@
 
 One :class:`ODriveSimulator` plays any number of drives (node ids) on its own ``can.Bus`` on
 the channel of the host (python-can ``virtual`` in tests; ``vcan0`` where the kernel has it).
-Its thread runs a fixed tick while a drive moves: it handles received commands, tracks the
-position setpoint with velocity and acceleration limits (a trapezoid profile), and sends the
-cyclic Get_Encoder_Estimates and Heartbeat frames; while no drive moves it wakes only for
-those frames and for received ones (an idle suite costs little). Fault injection covers
-what the host must survive: a drive that stops answering, an axis error, dropped and delayed
-frames.
+Its thread runs a fixed tick: it handles received commands, tracks the position setpoint
+with velocity and acceleration limits (a trapezoid profile), and sends the cyclic
+Get_Encoder_Estimates and Heartbeat frames. Fault injection covers what the host must
+survive: a drive that stops answering, an axis error, dropped and delayed frames.
 """
 
 from __future__ import annotations
@@ -30,10 +28,6 @@ from cdsm_ros.actuation.protocols import odrive
 from cdsm_ros.actuation.protocols.odrive import AxisState, Cmd, ODriveError
 
 _log = logging.getLogger(__name__)
-
-
-#: Longest sleep of the simulation thread while no drive moves [s].
-REST_WAKE = 0.05
 
 
 @dataclass
@@ -144,9 +138,6 @@ class ODriveSimulator:
         self.tx_frames = 0
         self.tx_failures = 0
         self.rx_frames = 0
-        #: Simulation steps taken (one per tick while a drive moves, one per cyclic frame
-        #: otherwise).
-        self.steps = 0
         self._owns_bus = bus is None
         if bus is None:
             if not channel:
@@ -280,16 +271,9 @@ class ODriveSimulator:
             if now >= next_tick:
                 with self._lock:
                     self._guarded(self._step, self.tick, now)
-                    resting = self._at_rest()
-                    next_tick += self.tick
-                    if next_tick < now:  # fell behind (loaded machine): do not catch up
-                        next_tick = now + self.tick
-                    if resting:
-                        # Nothing moves: the next step is the next cyclic frame (a step of a
-                        # drive at rest changes nothing, whatever its length), or at the
-                        # latest REST_WAKE from now (a drive brought back by silence(False)).
-                        next_tick = max(next_tick, min(self._next_frame_due(),
-                                                       now + REST_WAKE))
+                next_tick += self.tick
+                if next_tick < now:  # fell behind (loaded machine): do not try to catch up
+                    next_tick = now + self.tick
             self._flush(now)
             wake = next_tick if not self._pending else min(next_tick, self._pending[0][0])
             try:
@@ -301,10 +285,7 @@ class ODriveSimulator:
                 continue
             if msg is not None:
                 with self._lock:
-                    now = time.monotonic()
-                    self._guarded(self._handle, msg, now)
-                    if next_tick > now + self.tick and not self._at_rest():
-                        next_tick = now + self.tick     # a new target: move from the next tick
+                    self._guarded(self._handle, msg, time.monotonic())
         # Commands already on the bus when close() was called still count (the host's last
         # IDLE on shutdown), as on a real bus where the drives outlive the host.
         try:
@@ -314,19 +295,6 @@ class ODriveSimulator:
         except (can.CanError, OSError):
             pass
 
-    def _at_rest(self) -> bool:
-        """Return True when no drive moves: each idle and still, or holding its target."""
-        return all(m.velocity == 0.0 and (not m.closed_loop or m.position == m.input_pos)
-                   for m in self._motors.values())
-
-    def _next_frame_due(self) -> float:
-        """Return when the next cyclic frame (encoder or heartbeat) of any drive is due."""
-        due = [m.next_encoder for m in self._motors.values()
-               if self.encoder_rate and not m.silenced]
-        due += [m.next_heartbeat for m in self._motors.values()
-                if self.heartbeat_rate and not m.silenced]
-        return min(due, default=float('inf'))
-
     # --- drive behaviour -------------------------------------------------------------------
 
     def _fault(self, m: SimMotor, code: int) -> None:
@@ -335,7 +303,6 @@ class ODriveSimulator:
         m.axis_state = AxisState.IDLE
 
     def _step(self, dt: float, now: float) -> None:
-        self.steps += 1
         for m in self._motors.values():
             if m.closed_loop:
                 self._track(m, dt)
