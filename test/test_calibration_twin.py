@@ -31,8 +31,13 @@ def test_calibration_trial_on_the_twin_recovers_the_true_robot(ros, tmp_path, ca
     # own), and late motor states there put tracked tips beside the wrong angles (seen with
     # it: a residual of 0.35 mm against the 0.3 mm bound in 1 of 7 runs; without: 4 of 4
     # passed).
+    # The whole suite shares the test's one executor thread, and the full test run loads
+    # the machine: drive timeouts of 2 s (not 0.5) and no start-up workspace computation keep
+    # a stall from making the robot safe mid-trial (seen once: no heartbeat for 0.54 s).
     params = {**CONFIGURED, 'actuation.channel': f'cal_{uuid.uuid4().hex}',
-              'workspace.samples': 2000, 'tip_measured_topic': ''}
+              'workspace.samples': 2000, 'workspace.compute_on_start': False,
+              'tip_measured_topic': '', 'actuation.heartbeat_timeout': 2.0,
+              'actuation.feedback_timeout': 2.0}
     for node in create_nodes(params, ros.context, twin=str(TWIN)):
         ros.add(node)
     spec = yaml.safe_load(TRIAL.read_text())
