@@ -204,7 +204,10 @@ def test_latency_of_0_6_s(rig):
     res = rig.call('enable', True)         # the drives answer too late to be trusted
     assert not res.success
     rig.sim.delay = 0.0
-    rig.ros.spin_until(lambda: not rig.node.bus.stale(), what='the late frames drained')
+    # Drained: every frame sent late is on the bus (a heartbeat from the safe state, still
+    # IDLE, that came after the next ~/enable would make the robot safe again).
+    rig.ros.spin_until(lambda: rig.sim.pending_frames == 0 and not rig.node.bus.stale(),
+                       what='the late frames drained')
     rig.recover()
 
 

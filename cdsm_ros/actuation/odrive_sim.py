@@ -184,6 +184,12 @@ class ODriveSimulator:
             raise ConfigError(f'delay must be >= 0 s, got {value}')
         self._delay = float(value)
 
+    @property
+    def pending_frames(self) -> int:
+        """Frames delayed by :attr:`delay` that are not on the bus yet."""
+        with self._lock:
+            return len(self._pending)
+
     def motor(self, node_id: int) -> SimMotor:
         """Return a copy of one drive's state."""
         with self._lock:
