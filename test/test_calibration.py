@@ -70,8 +70,8 @@ def equivalent_rest():
                        - np.array(CONFIGURED['actuation.zero_angle'])))
 
 
-def check_recovery(result):
-    """Every compared quantity within 3 standard errors; residual within 1.5x the noise."""
+def check_recovery(result, bound=3.0):
+    """Every compared quantity within ``bound`` standard errors; residual within 1.5x noise."""
     got = {p.name: (v, s)
            for p, v, s in zip(result.parameters, result.values, result.standard_errors)}
     want = {'robot.cable_offset[0]': TRUE['robot.cable_offset'][0]}
@@ -83,12 +83,12 @@ def check_recovery(result):
         want[f'tracker.base_to_tracker.{axis}'] = true_pose[i, 3]
     for name, value in want.items():
         fitted, se = got[name]
-        assert abs(fitted - value) < 3 * se, (name, fitted, value, se)
+        assert abs(fitted - value) < bound * se, (name, fitted, value, se)
     # The rotation: the error rotation (tracker frame, as the fitted correction w).
     fitted_pose = pose_to_matrix(result.params['tracker.base_to_tracker'])
     error = rotation_vector(true_pose[:3, :3] @ fitted_pose[:3, :3].T)
     se = [got[f'tracker.base_to_tracker.r{a}'][1] for a in 'xyz']
-    assert np.all(np.abs(error) < 3 * np.array(se)), (error, se)
+    assert np.all(np.abs(error) < bound * np.array(se)), (error, se)
     assert result.after.rms < 1.5 * NOISE
     assert result.after.rms < result.before.rms
 
