@@ -18,9 +18,11 @@ import time
 import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 import pytest
 import rclpy
 from rclpy.context import Context
+from waits import wait_until
 
 from cdsm_ros.cli import actuator, main, move, status, watch
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
@@ -248,10 +250,13 @@ def test_watch_count(suite, fast, capsys):
     assert status == 0 and len(out.splitlines()) == 2
     assert re.match(r'motor_states  motor_1=-?0\.0000\d\d motor_2=-?0\.0000\d\d '
                     r'motor_3=-?0\.0000\d\d rad', out)
-    status, out, _ = cdsm(capsys, 'watch', 'diagnostics', '--count', 1)
+    # The actuator and the tip controller each publish /diagnostics about once a second: of
+    # four messages one at least is the actuator's (a single one was the tip controller's).
+    status, out, _ = cdsm(capsys, 'watch', 'diagnostics', '--count', 4)
     assert status == 0
-    assert out.startswith('diagnostics  /actuator_node: motor_1 OK closed loop | motor_2 OK')
-    assert '| safety OK enabled | can bus OK ok' in out
+    line = next(x for x in out.splitlines() if x.startswith('diagnostics  /actuator_node: '))
+    assert line.startswith('diagnostics  /actuator_node: motor_1 OK closed loop | motor_2 OK')
+    assert '| safety OK enabled | can bus OK ok' in line
     for topic, start in [('cable_lengths', 'cable_lengths  cable_1=0.085000 '),
                          ('configuration', 'configuration  section_1/arc_length=0.085 '),
                          ('backbone', 'backbone  21 poses, tip x=')]:
@@ -306,9 +311,10 @@ def test_move_tip_reached_and_refused(suite, fast, capsys):
     assert re.fullmatch(r'reached in \d+\.\d\d s: tip x=\S+ y=\S+ z=\S+ mm\n', out), out
     tip = [float(v) for v in re.findall(r' [xyz]=(\S+)', out)]
     assert tip == pytest.approx([20.0, 0.0, 80.0], abs=0.1)
+    # The kinematics node (its own thread) computes the tip of the lengths that come next.
     kin = next(n for n in suite if n.get_name() == 'kinematics_node')
-    ends = kin.last_outputs.result.tip[:3, 3]
-    assert ends * 1e3 == pytest.approx([20.0, 0.0, 80.0], abs=0.1)
+    wait_until(lambda: np.allclose(kin.last_outputs.result.tip[:3, 3], [0.02, 0.0, 0.08],
+                                   atol=1e-4), 5.0, 'the kinematics tip within 0.1 mm')
     # Outside the workspace: refused with the nearest reachable tip; nothing moved.
     status, out, err = cdsm(capsys, 'move', '--tip', 0.2, 0, 0.08)
     assert (status, out) == (1, '')

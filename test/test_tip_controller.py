@@ -68,7 +68,7 @@ class Probe:
         self.ros.spin_until(lambda: self.point.get_subscription_count() > 0, 10, 'subscription')
         self.ros.spin_until(lambda: len(self.lengths) > 2, 10, 'cable lengths')
         controller = self.controller()
-        self.ros.spin_until(lambda: controller._ready() == '', 10, 'the actuator active')
+        self.ros.spin_until(lambda: controller._actuator_ready() == '', 10, 'the actuator active')
 
     def controller(self) -> TipController:
         return self._controller
@@ -120,6 +120,46 @@ def test_a_target_is_reached_on_a_straight_path_within_the_limits(ros, suite):
         controller.tolerance
     assert probe.statuses[-1].target == pytest.approx(TARGET)
     assert probe.statuses[-1].path == 'straight' and probe.statuses[-1].mode == 'model'
+
+
+def _takes(probe, topic):
+    """Return True if the tip controller has a subscription on ``topic`` (the ROS graph)."""
+    return any(info.node_name == 'tip_controller'
+               for info in probe.node.get_subscriptions_info_by_topic(topic))
+
+
+def test_at_rest_the_controller_takes_neither_cable_lengths_nor_the_measured_tip(ros, suite):
+    """Each would cost a 100 Hz wake for nothing: they are taken only while engaged."""
+    probe = Probe(ros, suite)
+    probe.ready()
+    assert not _takes(probe, '/cable_lengths') and not _takes(probe, '/tip_measured')
+    assert _takes(probe, '/tip_target')
+    probe.send(TARGET)
+    ros.spin_until(lambda: _takes(probe, '/cable_lengths') and _takes(probe, '/tip_measured'),
+                   10, 'the inputs taken for the target')
+    ros.spin_until(lambda: probe.state() is TipControlState.REACHED, 20, 'reached')
+    # Reached in open loop (no tracker here): the actuator holds, the inputs are dropped.
+    ros.spin_until(lambda: not _takes(probe, '/cable_lengths'), 10, 'the inputs dropped')
+    assert not _takes(probe, '/tip_measured')
+    # A second target subscribes again and is reached from the lengths that come then.
+    probe.send((0.0, 0.02, 0.08))
+    ros.spin_until(lambda: probe.state() is TipControlState.REACHED
+                   and probe.statuses[-1].target == pytest.approx((0.0, 0.02, 0.08)), 20,
+                   'the second target reached')
+    assert probe.statuses[-1].targets == 2 and probe.statuses[-1].refused == 0
+
+
+def test_a_target_without_cable_lengths_is_refused_after_the_wait(ros, suite):
+    probe = Probe(ros, suite)
+    probe.ready()
+    controller = probe.controller()
+    controller._on_lengths = lambda msg: None           # the lengths never reach it
+    probe.send(TARGET)
+    ros.spin_until(lambda: probe.state() is TipControlState.REFUSED, 10, 'refused')
+    assert 'no measured cable_lengths within lengths_timeout = 0.5 s' in \
+        probe.statuses[-1].reason
+    assert not probe.commands
+    ros.spin_until(lambda: not _takes(probe, '/cable_lengths'), 10, 'the inputs dropped')
 
 
 def test_a_target_in_another_frame_is_refused_with_the_reason(ros, suite):

@@ -7,9 +7,9 @@ tip_target : geometry_msgs/PointStamped (sub)
     ``frame_prefix``), any other (empty included) is refused with the reason.
 tip_pose_target : geometry_msgs/PoseStamped (sub)
     A full pose target (position and unit quaternion), same frame rule.
-cable_lengths : sensor_msgs/JointState (sub)
+cable_lengths : sensor_msgs/JointState (sub, only while a target is engaged)
     The actuator's measured cable lengths: every motion starts from them.
-tip_measured (``tip_measured_topic``) : geometry_msgs/PoseStamped (sub)
+tip_measured (``tip_measured_topic``) : geometry_msgs/PoseStamped (sub, likewise)
     Closed loop: the tip as a tracker measures it, in ``measured_frame`` (default
     ``base_frame``), placed by ``base_in_measured_frame``.
 motor_commands, cable_length_commands : std_msgs/Float64MultiArray (sub)
@@ -26,7 +26,10 @@ tip_target_error : geometry_msgs/Vector3Stamped (pub)
     reason, target, error, mode, path; every ``diagnostics_period`` and at once on a change.
 
 A target is accepted only while the actuator (``actuator_name``) says on ``/diagnostics``
-that it is active with its drives enabled and cable lengths came within ``lengths_timeout``;
+that it is active with its drives enabled and cable lengths come: at rest (no target, or one
+reached in open loop) the node takes neither ``cable_lengths`` nor ``tip_measured`` (each
+costs a 100 Hz wake for nothing), so a target subscribes to them and waits for the first
+lengths, at most ``lengths_timeout`` plus ``FIRST_LENGTHS_WAIT`` (the new reader's matching);
 then :func:`~cdsm_ros.tip_motion.plan_tip_motion` plans it from the measured lengths (a
 straight task-space path, or a cable-space one where the straight one leaves the
 workspace; tip speed at most ``speed_limit``, each cable at most ``actuation.velocity_limit``
@@ -56,6 +59,7 @@ import numpy as np
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -84,6 +88,10 @@ WARN_PERIOD = 2.0          # s between repeated warnings of one kind
 OWN_COMMANDS = 32
 #: A quaternion this far from unit norm is refused (closer ones are normalised).
 QUATERNION_TOLERANCE = 1e-3
+#: s a target waits for the first cable_lengths beyond lengths_timeout: the subscription
+#: is made with the target, and DDS matches a new reader in ms on one host, up to about a
+#: second across a loaded network.
+FIRST_LENGTHS_WAIT = 1.0
 
 State = TipControlState
 
@@ -106,11 +114,12 @@ def _pose_matrix(values, name: str) -> np.ndarray:
 class TipController(Node):
     """Move the tip to targets (see the module docstring)."""
 
-    #: Its executor (:func:`~cdsm_ros.ros.runtime.node_executor`): at rest it only takes
-    #: cable_lengths (100 Hz), which the EventsExecutor hands over for a fraction of the
-    #: SingleThreadedExecutor's CPU (its wait-set rebuild in Python on every wake); the node
-    #: uses no guard condition or coroutine (the pinned rclpy's EventsExecutor has neither).
-    #: The control timer runs only while a target is approached or held.
+    #: Its executor (:func:`~cdsm_ros.ros.runtime.node_executor`): while engaged it takes
+    #: cable_lengths and tip_measured (100 Hz each), which the EventsExecutor hands over for
+    #: a fraction of the SingleThreadedExecutor's CPU (its wait-set rebuild in Python on
+    #: every wake); the node uses no guard condition or coroutine (the pinned rclpy's
+    #: EventsExecutor has neither). The control timer, like those subscriptions, exists
+    #: only while a target is approached or held.
     EXECUTOR = staticmethod(EventsExecutor)
 
     def __init__(self, node_name: str = 'tip_controller', **kwargs) -> None:
@@ -157,6 +166,10 @@ class TipController(Node):
         self._measured_new = False
         self._corrected_at: Optional[float] = None
         self._closed = False
+        #: A target waiting for the first cable_lengths: (position, orientation, frame,
+        #: topic, deadline [s]).
+        self._pending: Optional[Tuple[np.ndarray, Optional[np.ndarray], str, str, float]] = None
+        self._inputs: List[Subscription] = []           # cable_lengths, tip_measured
 
         self._cmd_pub = self.create_publisher(Float64MultiArray, topics.CABLE_LENGTH_COMMANDS,
                                               10)
@@ -164,15 +177,12 @@ class TipController(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_subscription(PointStamped, topics.TIP_TARGET, self._on_point, 10)
         self.create_subscription(PoseStamped, topics.TIP_POSE_TARGET, self._on_pose, 10)
-        self.create_subscription(JointState, topics.CABLE_LENGTHS, self._on_lengths, 10)
         self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, 10)
         self.create_subscription(Float64MultiArray, topics.CABLE_LENGTH_COMMANDS,
                                  self._on_length_command, 10)
         self.create_subscription(Float64MultiArray, topics.MOTOR_COMMANDS,
                                  self._on_motor_command, 10)
         self.measured_topic = own['tip_measured_topic']
-        if self.measured_topic:
-            self.create_subscription(PoseStamped, self.measured_topic, self._on_measured, 10)
         self.add_post_set_parameters_callback(self._on_set)
         self._timer = self.create_timer(1.0 / self.control_rate, self._tick)
         self._timer.cancel()                            # runs only while engaged
@@ -272,14 +282,42 @@ class TipController(Node):
         self._on_target(np.array([p.x, p.y, p.z]), quat / norm, msg.header.frame_id,
                         topics.TIP_POSE_TARGET)
 
-    def _ready(self) -> str:
-        """Return why no command may be sent now ('' when one may)."""
+    def _watch(self, on: bool) -> None:
+        """Take cable_lengths and tip_measured (on), or drop them and what they said."""
+        if on and not self._inputs:
+            self._inputs.append(self.create_subscription(
+                JointState, topics.CABLE_LENGTHS, self._on_lengths, 10))
+            if self.measured_topic:
+                self._inputs.append(self.create_subscription(
+                    PoseStamped, self.measured_topic, self._on_measured, 10))
+        elif not on and self._inputs:
+            for sub in self._inputs:
+                self.destroy_subscription(sub)
+            self._inputs = []
+            self._lengths, self._lengths_at = None, -math.inf
+            self._measured, self._measured_at, self._measured_new = None, -math.inf, False
+
+    def _stop(self) -> None:
+        """Stop the control timer and the inputs only it needs."""
+        self._timer.cancel()
+        self._pending = None
+        self._watch(False)
+
+    def _actuator_ready(self) -> str:
+        """Return why the actuator takes no command now ('' when it does)."""
         if self._active is not True:
             return (f'the actuator {self.actuator} is not active (its /diagnostics lifecycle)'
                     if self._active is False else
                     f'no /diagnostics from the actuator {self.actuator} yet')
         if self._enabled is not True:
             return f'the actuator {self.actuator} reports its drives disabled (call ~/enable)'
+        return ''
+
+    def _ready(self) -> str:
+        """Return why no command may be sent now ('' when one may)."""
+        why = self._actuator_ready()
+        if why:
+            return why
         age = self._now() - self._lengths_at
         if self._lengths is None or age > self.lengths_timeout:
             return (f'no measured {topics.CABLE_LENGTHS} within lengths_timeout = '
@@ -294,10 +332,21 @@ class TipController(Node):
             self._refuse(f'{topic}: frame {frame!r} is not the base frame {self.base_frame!r}'
                          ' (base_frame, frame_prefix): targets are in the base frame')
             return
-        why = self._ready()
+        why = self._actuator_ready()
         if why:
             self._refuse(f'{topic}: target {_mm(position)} refused: {why}')
             return
+        if self._ready():                   # no fresh lengths (none taken at rest): wait
+            self._watch(True)
+            self._pending = (position, orientation, frame, topic,
+                             self._now() + self.lengths_timeout + FIRST_LENGTHS_WAIT)
+            self._set_state(State.MOVING, f'waiting for {topics.CABLE_LENGTHS}', force=True)
+            self._timer.reset()
+            return
+        self._plan(position, orientation, topic)
+
+    def _plan(self, position: np.ndarray, orientation, topic: str) -> None:
+        """Plan the motion to an accepted target from the fresh measured lengths."""
         assert self._lengths is not None
         start = self._lengths - self.correction.offset       # where the model stands
         try:
@@ -321,21 +370,22 @@ class TipController(Node):
     def _refuse(self, reason: str) -> None:
         self.refused += 1
         self.motion = None
-        self._timer.cancel()
+        self._stop()
         self.get_logger().warning(reason, throttle_duration_sec=WARN_PERIOD)
         self._set_state(State.REFUSED, reason, force=True)
 
     def _release(self, why: str) -> None:
-        if self.motion is None or self.state in (State.REFUSED, State.ABORTED, State.IDLE):
+        if (self.motion is None and self._pending is None) \
+                or self.state in (State.REFUSED, State.ABORTED, State.IDLE):
             return
         self.motion = None
-        self._timer.cancel()
+        self._stop()
         self.get_logger().info(f'{why}: the tip target is released')
         self._set_state(State.IDLE, f'released: {why}')
 
     def _abort(self, why: str) -> None:
         self.motion = None
-        self._timer.cancel()
+        self._stop()
         self.get_logger().warning(f'tip motion aborted: {why}')
         self._set_state(State.ABORTED, why)
 
@@ -367,9 +417,12 @@ class TipController(Node):
         self._publish_status()
 
     def _tick(self) -> None:
+        if self._pending is not None:
+            self._start_pending()
+            return
         motion = self.motion
         if motion is None:
-            self._timer.cancel()
+            self._stop()
             return
         why = self._ready()
         if why:
@@ -407,7 +460,20 @@ class TipController(Node):
         near = self.error is not None and float(np.linalg.norm(self.error)) <= bound
         self._set_state(State.REACHED if near else State.SETTLING, '')
         if near and not closed:
-            self._timer.cancel()     # the actuator holds the last command
+            self._stop()             # the actuator holds the last command
+
+    def _start_pending(self) -> None:
+        """Plan the waiting target once lengths came; refuse it at its deadline."""
+        assert self._pending is not None
+        position, orientation, frame, topic, deadline = self._pending
+        why = self._ready()
+        if why and self._now() < deadline and not self._actuator_ready():
+            return
+        self._pending = None
+        if why:
+            self._refuse(f'{topic}: target {_mm(position)} refused: {why}')
+        else:
+            self._plan(position, orientation, topic)
 
     def _model_tip(self, lengths: np.ndarray) -> Optional[np.ndarray]:
         try:
