@@ -18,11 +18,9 @@ import time
 import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray
-import numpy as np
 import pytest
 import rclpy
 from rclpy.context import Context
-from waits import wait_until
 
 from cdsm_ros.cli import actuator, main, move, status, watch
 from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
@@ -311,10 +309,11 @@ def test_move_tip_reached_and_refused(suite, fast, capsys):
     assert re.fullmatch(r'reached in \d+\.\d\d s: tip x=\S+ y=\S+ z=\S+ mm\n', out), out
     tip = [float(v) for v in re.findall(r' [xyz]=(\S+)', out)]
     assert tip == pytest.approx([20.0, 0.0, 80.0], abs=0.1)
-    # The kinematics node (its own thread) computes the tip of the lengths that come next.
-    kin = next(n for n in suite if n.get_name() == 'kinematics_node')
-    wait_until(lambda: np.allclose(kin.last_outputs.result.tip[:3, 3], [0.02, 0.0, 0.08],
-                                   atol=1e-4), 5.0, 'the kinematics tip within 0.1 mm')
+    # The kinematics node's tip of the measured lengths, as a user would look at it.
+    status, out, _ = cdsm(capsys, 'watch', 'tip_pose', '--count', 1)
+    assert status == 0
+    ends = [float(v) for v in re.findall(r' [xyz]=(\S+)', out)]
+    assert ends == pytest.approx([20.0, 0.0, 80.0], abs=0.1)
     # Outside the workspace: refused with the nearest reachable tip; nothing moved.
     status, out, err = cdsm(capsys, 'move', '--tip', 0.2, 0, 0.08)
     assert (status, out) == (1, '')

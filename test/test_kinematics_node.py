@@ -232,3 +232,43 @@ def test_only_subscribed_outputs_are_built(ros):
     pub.publish(JointState(name=NAMES, position=[0.09, 0.07, 0.085]))
     ros.spin_until(lambda: paths, 10, 'a backbone')
     assert node.last_outputs is out and out.path is not None and len(out.path.poses) == 21
+
+
+def test_no_output_listened_to_no_input_taken(ros):
+    """A lazy subscription: cable_lengths is taken only while some output has a subscriber."""
+    node = ros.add(KinematicsNode(context=ros.context, parameter_overrides=overrides(
+        {'publish_tf': False})))
+    probe = ros.node('lazy_probe')
+    pub = probe.create_publisher(JointState, 'cable_lengths', 10)
+    assert not node.taking_input
+    ros.spin_for(0.3)
+    assert pub.get_subscription_count() == 0
+    got = []
+    sub = probe.create_subscription(PoseStamped, 'tip_pose', got.append, 10)
+    ros.spin_until(lambda: node.taking_input and pub.get_subscription_count() == 1, 10,
+                   'cable_lengths taken once tip_pose has a subscriber')
+    ros.spin_until(lambda: node.get_subscriptions_info_by_topic('/cable_lengths'), 10,
+                   'the subscription in the graph')
+
+    def sent():
+        pub.publish(JointState(name=NAMES, position=[0.09, 0.07, 0.085]))
+        return got
+    ros.spin_until(sent, 10, 'a tip pose')
+    probe.destroy_subscription(sub)
+    ros.spin_until(lambda: not node.taking_input, 10, 'cable_lengths dropped with the last one')
+    # The backbone alone (or markers, configuration, /tf) is listened to as well.
+    probe.create_subscription(Path, 'backbone', got.append, 10)
+    ros.spin_until(lambda: node.taking_input, 10, 'cable_lengths taken for the backbone')
+
+
+def test_tf_alone_is_listened_to(ros):
+    node = ros.add(KinematicsNode(context=ros.context))
+    if not node.tf_enabled:
+        pytest.skip('tf2_msgs is not importable here')
+    assert not node.taking_input
+    from tf2_msgs.msg import TFMessage
+    probe = ros.node('tf_probe')
+    probe.create_subscription(TFMessage, '/tf', lambda m: None, 10)
+    ros.spin_until(lambda: node.taking_input, 10, 'cable_lengths taken for /tf')
+    node.set_parameters([Parameter('publish_tf', value=False)])
+    ros.spin_until(lambda: not node.taking_input, 10, 'dropped with publish_tf off')

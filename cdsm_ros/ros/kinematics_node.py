@@ -19,7 +19,12 @@ bit-identical to the previous accepted one (same model and frames) is not comput
 its outputs are only restamped (:attr:`KinematicsNode.last_outputs` stays the same object),
 so every subscriber still gets one message per input with the input's stamp. Each output is
 built and published only while its topic has a subscriber (a volatile subscriber never gets
-messages from before it matched, so this changes nothing it can see).
+messages from before it matched, so this changes nothing it can see), and while no output
+has one the node does not even take ``cable_lengths`` (a lazy subscription, as
+image_pipeline's nodes have): the publishers' matched events subscribe it when the first
+subscriber of any output comes (its first message follows the next input) and unsubscribe
+it when the last goes. Refusals and unit warnings are therefore only logged while
+something listens to the outputs.
 
 Changing the geometry at run time (``robot.*``, ``base_frame``, ``tip_frame``,
 ``frame_prefix``): a set of several parameters at once (SetParametersAtomically) is applied
@@ -42,9 +47,12 @@ from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -112,16 +120,17 @@ class KinematicsNode(Node):
         if problem:
             raise ValueError(problem)
         self._frames = FrameNames.from_params(params, self._model.geometry.n_sections)
-        self._pub_tip = self.create_publisher(PoseStamped, topics.TIP_POSE, 10)
-        self._pub_path = self.create_publisher(Path, topics.BACKBONE, 10)
-        self._pub_config = self.create_publisher(JointState, topics.CONFIGURATION, 10)
-        self._pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, 10)
+        self._input: Optional[Subscription] = None     # cable_lengths, while listened to
+        self._pub_tip = self._output(PoseStamped, topics.TIP_POSE)
+        self._pub_path = self._output(Path, topics.BACKBONE)
+        self._pub_config = self._output(JointState, topics.CONFIGURATION)
+        self._pub_markers = self._output(MarkerArray, topics.MARKERS)
         self._tf_type = load_tf_message()
         self._tf: Optional[TfBroadcaster] = None
         if self._publish_tf and self._tf_type is None:
             self.get_logger().warning(NO_TF_HINT)
         self._update_tf()
-        self.create_subscription(JointState, topics.CABLE_LENGTHS, self._on_lengths, 10)
+        self._watch()
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
         self.refused = 0        # count of refused inputs
@@ -156,6 +165,33 @@ class KinematicsNode(Node):
         return dict(self._staged)
 
     # --- outputs ------------------------------------------------------------------------------
+
+    def _output(self, msg_type, topic: str) -> Publisher:
+        return self.create_publisher(
+            msg_type, topic, 10,
+            event_callbacks=PublisherEventCallbacks(matched=lambda _: self._watch()))
+
+    @property
+    def listened(self) -> bool:
+        """True while some output (a topic or /tf) has a subscriber."""
+        pubs = (self._pub_tip, self._pub_path, self._pub_config, self._pub_markers)
+        return any(p.get_subscription_count() > 0 for p in pubs) or \
+            (self._tf is not None and self._tf.subscribed)
+
+    @property
+    def taking_input(self) -> bool:
+        """True while the node subscribes ``cable_lengths`` (see the module docstring)."""
+        return self._input is not None
+
+    def _watch(self) -> None:
+        """Subscribe cable_lengths while an output is listened to, else unsubscribe it."""
+        wanted = self.listened
+        if wanted and self._input is None:
+            self._input = self.create_subscription(JointState, topics.CABLE_LENGTHS,
+                                                   self._on_lengths, 10)
+        elif not wanted and self._input is not None:
+            self.destroy_subscription(self._input)
+            self._input = None
 
     def _on_lengths(self, msg: JointState) -> None:
         lengths = None
@@ -257,10 +293,11 @@ class KinematicsNode(Node):
         """Create or destroy the TF publishers as ``publish_tf`` says; send the static part."""
         wanted = self._publish_tf and self._tf_type is not None
         if wanted and self._tf is None:
-            self._tf = TfBroadcaster(self, self._tf_type)
+            self._tf = TfBroadcaster(self, self._tf_type, on_matched=lambda _: self._watch())
         elif not wanted and self._tf is not None:
             self._tf.destroy()
             self._tf = None
+            self._watch()                   # /tf may have been the only output listened to
         if self._tf is not None:
             header = Header(stamp=self.get_clock().now().to_msg())
             self._tf.send_static(static_tf(header, self._frames))

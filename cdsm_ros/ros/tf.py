@@ -24,10 +24,11 @@ returns None and the node runs without TF.
 
 from __future__ import annotations
 
-from typing import List, Mapping, NamedTuple, Optional, Sequence, Tuple, Type
+from typing import Any, Callable, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Type
 
 from geometry_msgs.msg import TransformStamped
 import numpy as np
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
@@ -168,12 +169,17 @@ class TfBroadcaster:
         Owner of the publishers.
     message_type : type
         ``tf2_msgs.msg.TFMessage`` (see :func:`load_tf_message`).
+    on_matched : callable, optional
+        Called when a /tf subscriber comes or goes (rclpy's matched event).
     """
 
-    def __init__(self, node: Node, message_type: Type) -> None:
+    def __init__(self, node: Node, message_type: Type,
+                 on_matched: Optional[Callable[[Any], None]] = None) -> None:
         self._node = node
         self._type = message_type
-        self._pub = node.create_publisher(message_type, TF_TOPIC, TF_QOS)
+        events = PublisherEventCallbacks(matched=on_matched) if on_matched else None
+        self._pub = node.create_publisher(message_type, TF_TOPIC, TF_QOS,
+                                          event_callbacks=events)
         self._pub_static = node.create_publisher(message_type, TF_STATIC_TOPIC, TF_STATIC_QOS)
 
     @property
