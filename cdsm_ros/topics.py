@@ -57,6 +57,9 @@ class Topic(NamedTuple):
     msg_type: str                     # pkg/msg/Type
     publishers: Tuple[str, ...]       # nodes of the suite (or 'user')
     subscribers: Tuple[str, ...]
+    #: Subscribers that take the topic only while they need it (kinematics_node: while an
+    #: output is listened to; tip_controller: while a target is engaged); none at rest.
+    lazy: Tuple[str, ...] = ()
 
 
 _ACT, _KIN, _WS, _TRIAL = 'actuator_node', 'kinematics_node', 'workspace_node', 'trial_runner'
@@ -71,7 +74,7 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(CABLE_LENGTH_COMMANDS, 'std_msgs/msg/Float64MultiArray', ('user', _TRIAL, _TIP),
           (_ACT, _TIP)),
     Topic(MOTOR_STATES, 'sensor_msgs/msg/JointState', (_ACT,), (_TRIAL, _TRACKER)),
-    Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN, _TIP)),
+    Topic(CABLE_LENGTHS, 'sensor_msgs/msg/JointState', (_ACT,), (_KIN, _TIP), (_KIN, _TIP)),
     Topic(TIP_POSE, 'geometry_msgs/msg/PoseStamped', (_KIN,), ()),
     Topic(BACKBONE, 'nav_msgs/msg/Path', (_KIN,), ()),
     Topic(CONFIGURATION, 'sensor_msgs/msg/JointState', (_KIN,), ()),
@@ -84,7 +87,7 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(TIP_POSE_TARGET, 'geometry_msgs/msg/PoseStamped', ('user',), (_TIP,)),
     Topic(TIP_TARGET_ERROR, 'geometry_msgs/msg/Vector3Stamped', (_TIP,), ()),
     # A real tracker's driver publishes it ('user'); the twin's tracker_sim_node simulates one.
-    Topic(TIP_MEASURED, 'geometry_msgs/msg/PoseStamped', ('user', _TRACKER), (_TIP,)),
+    Topic(TIP_MEASURED, 'geometry_msgs/msg/PoseStamped', ('user', _TRACKER), (_TIP,), (_TIP,)),
 )
 
 #: Topic -> type (``pkg/msg/Type``) of :data:`TOPICS`: the default topic set of ``cdsm
