@@ -80,19 +80,13 @@ class TipSolution:
         }
 
 
-def _with_motor(limit: str, lengths: np.ndarray, spool: SpoolMapping, motor_names) -> str:
-    """Append the motor (and its angle) of each cable named as binding in ``limit``."""
-    if not limit.startswith('cable '):
-        return limit
-    notes = []
-    angles = spool.lengths_to_angles(lengths)
-    for part in limit.split('; '):
-        words = part.split()
-        if len(words) > 1 and words[0] == 'cable' and words[1].isdigit():
-            i = int(words[1]) - 1
-            if 0 <= i < len(motor_names):
-                notes.append(f'{motor_names[i]} at {angles[i]:.4f} rad')
-    return f'{limit} ({", ".join(notes)})' if notes else limit
+def _with_motor(result: IkResult, spool: SpoolMapping, motor_names) -> str:
+    """Append to ``result.limit`` the motor (and its angle) of each binding cable."""
+    assert result.cable_lengths is not None
+    angles = spool.lengths_to_angles(result.cable_lengths)
+    notes = [f'{motor_names[i]} at {angles[i]:.4f} rad' for i in result.bound
+             if 0 <= i < len(motor_names)]
+    return f'{result.limit} ({", ".join(notes)})' if notes else result.limit
 
 
 def solve_tip(model: RobotModel, spool: SpoolMapping, position, orientation=None,
@@ -139,6 +133,5 @@ def solve_tip(model: RobotModel, spool: SpoolMapping, position, orientation=None
     # The box is the image of the angle limits: the angles are inside them up to rounding.
     angles = np.clip(spool.lengths_to_angles(result.cable_lengths), *spool.angle_range())
     names = list(motor_names or [f'motor_{i + 1}' for i in range(n)])
-    limit = '' if result.reachable else _with_motor(result.limit, result.cable_lengths, spool,
-                                                    names)
+    limit = '' if result.reachable else _with_motor(result, spool, names)
     return TipSolution(result, angles, limit)

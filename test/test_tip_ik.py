@@ -40,6 +40,15 @@ def test_an_unreachable_tip_names_the_cable_and_its_motor():
     lo, hi = SPOOL.length_range()
     assert np.all(solution.cable_lengths >= lo - 1e-12)
     assert np.all(solution.cable_lengths <= hi + 1e-12)
+    # The binding cables come as indices (not parsed from the sentence): each is at a bound,
+    # named in the sentence with its motor and that motor's angle.
+    bound = solution.result.bound
+    assert bound
+    for i in bound:
+        length = solution.cable_lengths[i]
+        assert min(abs(length - lo[i]), abs(length - hi[i])) < 1e-9
+        assert f'cable {i + 1} ' in solution.limit
+        assert f'motor_{i + 1} at {solution.motor_angles[i]:.4f} rad' in solution.limit
     angle_lo, angle_hi = SPOOL.angle_range()
     assert np.all((solution.motor_angles >= angle_lo) & (solution.motor_angles <= angle_hi))
 

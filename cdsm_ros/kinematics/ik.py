@@ -101,6 +101,10 @@ class IkResult:
         Empty when reachable; otherwise a sentence naming what binds at the returned point
         (e.g. ``'cable 2 (section 1) at its lower bound 0.0700 m'``), or that none does (a
         local minimum).
+    bound : tuple of int
+        Empty when reachable; otherwise the variables held at a bound, in ``limit``'s
+        order: cable indices for :func:`solve_cable_ik`, indices into ``params`` for
+        :func:`solve_arc_ik`.
     cable_lengths : numpy.ndarray, shape (n_cables,) or None
         Cable lengths [m] for :func:`solve_cable_ik`, None for :func:`solve_arc_ik`.
     elapsed : float
@@ -117,6 +121,7 @@ class IkResult:
     restarts: int
     method: str
     limit: str = ''
+    bound: Tuple[int, ...] = ()
     cable_lengths: Optional[np.ndarray] = None
     elapsed: float = 0.0
 
@@ -205,6 +210,7 @@ def single_section_arc(position: ArrayLike) -> Tuple[float, float, float]:
 def _result(problem: Problem, outcome: Outcome, method: str, started: float,
             cables: bool) -> IkResult:
     point = outcome.point
+    limit, bound = ('', ()) if outcome.reached else binding(problem, point)
     u = np.array(problem.params(point.x))
     tip = np.eye(4)
     tip[:3, :3] = np.array(point.rot).reshape(3, 3)
@@ -214,7 +220,7 @@ def _result(problem: Problem, outcome: Outcome, method: str, started: float,
         tip=tip, position_residual=point.position_residual,
         orientation_residual=point.orientation_residual, iterations=outcome.iterations,
         restarts=outcome.restarts, method=method,
-        limit='' if outcome.reached else binding(problem, point),
+        limit=limit, bound=bound,
         cable_lengths=point.x.copy() if cables else None,
         elapsed=time.perf_counter() - started)
 

@@ -329,20 +329,29 @@ def _descend(problem: Problem, point: Point, target, target_rot, tol_p, tol_o, p
     return point, max_iterations, False
 
 
-def binding(problem: Problem, point: Point) -> str:
-    """Name the constraints that hold the returned point away from the target."""
+def binding(problem: Problem, point: Point) -> Tuple[str, Tuple[int, ...]]:
+    """Name the constraints that hold the returned point away from the target.
+
+    Returns
+    -------
+    sentence : str
+        Every binding constraint, strongest first (or that none binds: a local minimum).
+    bound : tuple of int
+        Indices into ``point.x`` of the variables held at a box bound or fixed, in the
+        sentence's order (the bend limits, on several variables, are named only).
+    """
     x, grad = point.x, point.jac.T @ point.r
     scale = 1e-6 * float(np.linalg.norm(grad)) + 1e-300
     near = 1e-9 * np.maximum(np.abs(x), 1e-3)
-    parts: List[Tuple[float, str]] = []
+    parts: List[Tuple[float, str, int]] = []
     for i in range(x.size):
         if problem.fixed[i]:
             if abs(grad[i]) > scale:
-                parts.append((abs(grad[i]), problem.describe_bound(i, 'fixed')))
+                parts.append((abs(grad[i]), problem.describe_bound(i, 'fixed'), i))
         elif x[i] <= problem.lower[i] + near[i] and grad[i] > scale:
-            parts.append((grad[i], problem.describe_bound(i, 'lower')))
+            parts.append((grad[i], problem.describe_bound(i, 'lower'), i))
         elif x[i] >= problem.upper[i] - near[i] and grad[i] < -scale:
-            parts.append((-grad[i], problem.describe_bound(i, 'upper')))
+            parts.append((-grad[i], problem.describe_bound(i, 'upper'), i))
     u = problem.params(x)
     for k in range(problem.n):
         a, b, length = u[3 * k:3 * k + 3]
@@ -354,9 +363,9 @@ def binding(problem: Problem, point: Point) -> str:
             normal = problem.to_params.T @ normal_u
             push = -float(grad @ normal) / (float(np.linalg.norm(normal)) + 1e-300)
             if push > scale:
-                parts.append((push, problem.describe_bend(k)))
+                parts.append((push, problem.describe_bend(k), -1))
     if not parts:
         return ('no limit binds at the returned point: the solver stopped at a local minimum '
-                'of the residual (try another start)')
+                'of the residual (try another start)', ())
     parts.sort(key=lambda p: -p[0])
-    return '; '.join(p[1] for p in parts)
+    return '; '.join(p[1] for p in parts), tuple(p[2] for p in parts if p[2] >= 0)
