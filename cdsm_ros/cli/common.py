@@ -6,7 +6,7 @@ import argparse
 import json
 import math
 import sys
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional, Sequence
 
 from cdsm_ros.params.file import load_params
 
@@ -32,6 +32,32 @@ def print_json(obj: Any) -> None:
     """Write one JSON object on stdout (finite numbers only, as JSON requires)."""
     json.dump(obj, sys.stdout, indent=2, allow_nan=False)
     sys.stdout.write('\n')
+
+
+def parse_numbers(texts: Sequence[str], labels: Sequence[str],
+                  finite: bool = True) -> List[float]:
+    """Parse one float per text; the ValueError names the label and text of a bad one.
+
+    Parameters
+    ----------
+    texts : sequence of str
+        The words of the command line.
+    labels : sequence of str
+        One per text, as the message names it (``'target X'``, ``'cable length L1'``).
+    finite : bool
+        Refuse an infinite or NaN value here (False: the caller checks it against its own
+        rule, with the unit).
+    """
+    values = []
+    for label, text in zip(labels, texts):
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f'{label} = {text!r} is not a number') from None
+        if finite and not math.isfinite(value):
+            raise ValueError(f'{label} = {text!r} is not allowed: it must be finite')
+        values.append(value)
+    return values
 
 
 def finite_float(text: str) -> float:

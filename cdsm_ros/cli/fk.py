@@ -8,7 +8,8 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
-from cdsm_ros.cli.common import add_params_argument, print_json, read_params, UNITS
+from cdsm_ros.cli.common import add_params_argument, parse_numbers, print_json, read_params
+from cdsm_ros.cli.common import UNITS
 from cdsm_ros.kinematics.length_scale import check_length_scale, range_for
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.pcc import Configuration
@@ -34,13 +35,9 @@ def add_parser(sub) -> None:
 
 
 def _parse_lengths(texts) -> np.ndarray:
-    values = []
-    for i, text in enumerate(texts):
-        try:
-            values.append(float(text))
-        except ValueError:
-            raise ValueError(f'cable length L{i + 1} = {text!r} is not a number') from None
-    return np.array(values)
+    # Not finite here: the model's check names a NaN or inf length with its unit.
+    return np.array(parse_numbers(texts, [f'cable length L{i + 1}' for i in range(len(texts))],
+                                  finite=False))
 
 
 def actuation_length_range(params: Mapping[str, Any]) -> Optional[Tuple[np.ndarray, ...]]:

@@ -14,7 +14,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from cdsm_ros.cli.common import add_params_argument, print_json, read_params, UNITS
+from cdsm_ros.cli.common import add_params_argument, parse_numbers, print_json, read_params
+from cdsm_ros.cli.common import UNITS
 from cdsm_ros.cli.fk import sections_json, tip_json
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.tip_ik import solve_tip
@@ -55,20 +56,10 @@ def add_parser(sub) -> None:
 
 def _numbers(texts: List[str], what: str, names: str, count: int) -> np.ndarray:
     """Parse ``count`` finite numbers; the error names the bad one (``names`` gives labels)."""
-    labels = names.split()
     if len(texts) != count:
         raise ValueError(f'{what} takes {count} values ({names}), got {len(texts)}: '
                          f'{" ".join(texts)}')
-    values = []
-    for label, text in zip(labels, texts):
-        try:
-            value = float(text)
-        except ValueError:
-            raise ValueError(f'{what} {label} = {text!r} is not a number') from None
-        if not math.isfinite(value):
-            raise ValueError(f'{what} {label} = {text!r} is not allowed: it must be finite')
-        values.append(value)
-    return np.array(values)
+    return np.array(parse_numbers(texts, [f'{what} {label}' for label in names.split()]))
 
 
 def _quaternion(texts: Optional[List[str]]) -> Optional[np.ndarray]:
