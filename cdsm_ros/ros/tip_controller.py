@@ -89,8 +89,8 @@ OWN_COMMANDS = 32
 #: A quaternion this far from unit norm is refused (closer ones are normalised).
 QUATERNION_TOLERANCE = 1e-3
 #: s a target waits for the first cable_lengths beyond lengths_timeout: the subscription
-#: is made with the target, and DDS matches a new reader in ms on one host, up to about a
-#: second across a loaded network.
+#: is made with the target, and this leaves DDS time to match the new reader (on one host,
+#: as in the tests, it takes milliseconds).
 FIRST_LENGTHS_WAIT = 1.0
 
 State = TipControlState
