@@ -22,13 +22,14 @@ lifecycle state comes from its ``~/get_state`` service (:meth:`SuiteClient.lifec
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 import math
 import os
 import signal
 import threading
 import time
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, Vector3Stamped
@@ -36,10 +37,12 @@ from lifecycle_msgs.srv import GetState
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import Log
 import rclpy
+from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.exceptions import InvalidNamespaceException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
 from rclpy.validate_namespace import validate_namespace
 from sensor_msgs.msg import JointState
@@ -334,6 +337,20 @@ class SuiteClient:
 
     # --- services --------------------------------------------------------------------------
 
+    @contextmanager
+    def _for_request(self, *entities) -> Iterator[None]:
+        """Destroy the publishers, clients and subscriptions of one request when it ends."""
+        try:
+            yield
+        finally:
+            for entity in entities:
+                if isinstance(entity, Publisher):
+                    self.node.destroy_publisher(entity)
+                elif isinstance(entity, Client):
+                    self.node.destroy_client(entity)
+                else:
+                    self.node.destroy_subscription(entity)
+
     def call_service(self, name: str, srv_type, request, timeout: float):
         """Call service ``name`` (relative to the namespace); return the response.
 
@@ -344,15 +361,13 @@ class SuiteClient:
         """
         deadline = time.monotonic() + timeout
         client = self.node.create_client(srv_type, name)
-        try:
+        with self._for_request(client):
             if not self.spin_until(client.service_is_ready, deadline):
                 raise NoAnswer(f'no service {client.srv_name} within {timeout:g} s')
             future = client.call_async(request)
             if not self.spin_until(future.done, deadline):
                 raise NoAnswer(f'{client.srv_name} did not answer within {timeout:g} s')
             return future.result()
-        finally:
-            self.node.destroy_client(client)
 
     def actuator_service(self, verb: str, timeout: float) -> ServiceAnswer:
         """Call the actuator's service for ``verb`` (a key of :data:`ACTUATOR_SERVICES`)."""
@@ -421,7 +436,7 @@ class SuiteClient:
 
         subs = [self._diagnostics_sub(on_diag),
                 self.node.create_subscription(PoseStamped, topics.TIP_POSE, on_tip, 10)]
-        try:
+        with self._for_request(*subs, *([client] if client is not None else [])):
             deadline = time.monotonic() + timeout
 
             def done() -> bool:
@@ -433,11 +448,6 @@ class SuiteClient:
                 waited = time.monotonic() - got['first']
                 return waited > TIP_GRACE and (known or waited > LIFECYCLE_GRACE)
             self.spin_until(done, deadline)
-        finally:
-            for sub in subs:
-                self.node.destroy_subscription(sub)
-            if client is not None:
-                self.node.destroy_client(client)
         state = None
         if calls and calls[0].done() and calls[0].result() is not None:
             state = LifecycleState.parse(calls[0].result().current_state.label)
@@ -460,12 +470,9 @@ class SuiteClient:
                 got.append(parsed)
             else:
                 others.extend(a for a in actuators_in(msg) if a not in others)
-        sub = self._diagnostics_sub(on_diag)
-        try:
+        with self._for_request(self._diagnostics_sub(on_diag)):
             if not self.spin_until(lambda: got, time.monotonic() + timeout):
                 raise NoAnswer(self.no_diagnostics(timeout, others))
-        finally:
-            self.node.destroy_subscription(sub)
         return got[0]
 
     def no_diagnostics(self, timeout: float, others: Sequence[str]) -> str:
@@ -502,14 +509,12 @@ class SuiteClient:
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             callback(summarize(topic, msg), stamp or None, now)
         sub = self.node.create_subscription(msg_type, name, on_msg, 10)
-        try:
+        with self._for_request(sub):
             while count is None or seen[0] < count:
                 deadline = None if idle_timeout is None else seen[1] + idle_timeout
                 if not self.spin_until(lambda n=seen[0]: seen[0] > n or (
                         count is not None and seen[0] >= count), deadline):
                     raise NoAnswer(f'no message on {sub.topic_name} for {idle_timeout:g} s')
-        finally:
-            self.node.destroy_subscription(sub)
         return seen[0]
 
     # --- one move --------------------------------------------------------------------------
@@ -585,7 +590,7 @@ class SuiteClient:
         subs = [self._diagnostics_sub(on_diag),
                 self.node.create_subscription(JointState, state_topic, on_state, 10),
                 self.node.create_subscription(Log, '/rosout', on_log, 100)]
-        try:
+        with self._for_request(pub, *subs):
             if not self.spin_until(lambda: self._subscribed(pub), deadline):
                 raise NoAnswer(f'{self.actuator} does not subscribe to {pub.topic_name} '
                                f'(waited {timeout:g} s)')
@@ -660,10 +665,6 @@ class SuiteClient:
             if self.spin_until(done, deadline):
                 return outcome[0]
             return result('timeout')
-        finally:
-            for sub in subs:
-                self.node.destroy_subscription(sub)
-            self.node.destroy_publisher(pub)
 
     def move_tip(self, position: Sequence[float], frame: str, timeout: float,
                  tolerance: Optional[float] = None) -> MoveResult:
@@ -715,7 +716,7 @@ class SuiteClient:
         subs = [self._diagnostics_sub(on_diag),
                 self.node.create_subscription(Vector3Stamped, topics.TIP_TARGET_ERROR,
                                               on_error, 10)]
-        try:
+        with self._for_request(pub, *subs):
             if not self.spin_until(lambda: pub.get_subscription_count() > 0, deadline):
                 raise NoAnswer(f'no {controller} subscribes to {pub.topic_name} (waited '
                                f'{timeout:g} s): is the suite running, with its tip controller?')
@@ -763,10 +764,6 @@ class SuiteClient:
             if self.spin_until(verdict, deadline):
                 return outcome[0]
             return result('timeout')
-        finally:
-            for sub in subs:
-                self.node.destroy_subscription(sub)
-            self.node.destroy_publisher(pub)
 
     def _subscribed(self, pub) -> bool:
         """Tell whether the actuator's subscription to ``pub``'s topic is known and matched."""
