@@ -336,6 +336,11 @@ def test_on_the_twin_the_closed_loop_brings_the_true_tip_within_half_a_millimetr
             return len(last) == 50 and all(true_error_of(true, s) < 5e-4 for s in last)
         ros.spin_until(lambda: probe.statuses and probe.statuses[-1].mode == 'closed loop'
                        and held(), 30, 'the true tip within 0.5 mm for 0.5 s')
+        # Reached, though each measured error is about 0.3 mm (the tracker's noise): the
+        # mean over reached_window is within the 50 um tolerance (it never was, one by one).
+        ros.spin_until(lambda: probe.state() is TipControlState.REACHED, 10,
+                       'reached in closed loop')
+        assert probe.statuses[-1].error_m <= 2 * probe.controller().tolerance
         speeds = np.abs([v for s in states for v in s.velocity])
         assert speeds.max() <= config.velocity_limit * (1 + 1e-6)
     finally:

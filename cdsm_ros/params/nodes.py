@@ -97,6 +97,10 @@ TIP_CONTROLLER = Spec('tip_controller', '', [
     Param('tolerance', 'float', 5e-5,
           'largest distance of the tip from the target that counts as reached', 'm', 1e-9,
           1.0),
+    Param('reached_window', 'float', 0.5,
+          'closed loop: the error that counts for reached is the mean of the measured '
+          "errors of this last window (a tracker's noise averages out); 0: the latest alone",
+          's', 0.0, 60.0),
     Param('tip_measured_topic', 'str', 'tip_measured',
           'measured tip poses (geometry_msgs/PoseStamped in base_frame) for the closed loop; '
           'empty: none (the model alone)', read_only=True),

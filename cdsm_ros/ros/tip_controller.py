@@ -152,7 +152,8 @@ class TipController(Node):
         self.refused = 0
         self.target: Optional[np.ndarray] = None
         self.motion: Optional[TipMotion] = None
-        self.error: Optional[np.ndarray] = None         # target - tip [m], (3,)
+        self.error: Optional[np.ndarray] = None         # target - tip [m], (3,), judged
+        self._errors: Deque[Tuple[float, np.ndarray]] = deque()   # closed loop: (t, error)
         self.correction = TipCorrection(self.model, self.correction_gain,
                                         self.measurement_timeout)
         self._command: Optional[np.ndarray] = None      # the last command published
@@ -199,12 +200,14 @@ class TipController(Node):
     def _set_tunables(self, values) -> None:
         self.speed_limit = float(values['speed_limit'])
         self.tolerance = float(values['tolerance'])
+        self.reached_window = float(values['reached_window'])
         self.correction_gain = float(values['correction_gain'])
         self.measurement_timeout = float(values['measurement_timeout'])
         self.lengths_timeout = float(values['lengths_timeout'])
 
     def _on_set(self, changes: List[Parameter]) -> None:
-        names = {'speed_limit', 'tolerance', 'correction_gain', 'measurement_timeout',
+        names = {'speed_limit', 'tolerance', 'reached_window', 'correction_gain',
+                 'measurement_timeout',
                  'lengths_timeout'}
         if any(p.name in names for p in changes):
             self._set_tunables({n: self.get_parameter(n).value for n in names})
@@ -361,6 +364,7 @@ class TipController(Node):
         self.motion = motion
         self._command = self._lengths.copy()
         self.error = None
+        self._errors.clear()
         self._set_state(State.MOVING, '', force=True)
         self.get_logger().info(
             f'tip target {_mm(position)}: {motion.mode} path of {1e3 * motion.path_length:.2f}'
@@ -439,6 +443,7 @@ class TipController(Node):
             self.correction.update(q_model, reference, self._measured, dt,
                                    self.spool.length_range())
         self._corrected_at = now if closed else None
+        fresh_measurement = self._measured_new
         self._measured_new = False
         wanted = limit_step(self._command, q_model + self.correction.offset, self.limits(),
                             self.spool)
@@ -446,12 +451,13 @@ class TipController(Node):
             self._publish_command(wanted)
         tip = self._measured if closed else self._model_tip(self._lengths)
         if tip is not None:
-            self.error = motion.target - tip
+            error = motion.target - tip
             msg = Vector3Stamped()
             msg.header.stamp = self.get_clock().now().to_msg()
             msg.header.frame_id = self.base_frame
-            msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in self.error)
+            msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in error)
             self._err_pub.publish(msg)
+            self.error = self._judged(error, now, closed, fresh_measurement)
         if not motion.done:
             return
         # Once reached, it stays so until the error is twice the tolerance (a noisy tracker
@@ -474,6 +480,17 @@ class TipController(Node):
             self._refuse(f'{topic}: target {_mm(position)} refused: {why}')
         else:
             self._plan(position, orientation, topic)
+
+    def _judged(self, error: np.ndarray, now: float, closed: bool, fresh: bool) -> np.ndarray:
+        """Return the error that decides reached: in closed loop the window's mean."""
+        if not closed:
+            self._errors.clear()        # the model's tip has no noise to average
+            return error
+        if fresh or not self._errors:
+            self._errors.append((now, error))
+        while len(self._errors) > 1 and self._errors[0][0] < now - self.reached_window:
+            self._errors.popleft()
+        return np.mean([e for _, e in self._errors], axis=0)
 
     def _model_tip(self, lengths: np.ndarray) -> Optional[np.ndarray]:
         try:
