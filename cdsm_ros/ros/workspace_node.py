@@ -42,12 +42,12 @@ import threading
 from typing import Deque, Dict, List, Optional
 
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
-from rcl_interfaces.msg import ParameterEvent, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.qos import DurabilityPolicy, qos_profile_parameter_events, QoSProfile
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import PointCloud2
@@ -57,8 +57,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from cdsm_ros import topics
 from cdsm_ros.kinematics.workspace import WorkspaceResult
-from cdsm_ros.numfmt import num
 from cdsm_ros.params import FRAMES, WORKSPACE, WORKSPACE_NODE
+from cdsm_ros.ros.actuator_follow import ActuatorFollower
 from cdsm_ros.ros.conversions import point_cloud
 from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
 from cdsm_ros.ros.node_support import spec_parameter_docs
@@ -78,17 +78,6 @@ FOLLOWED = tuple(f'actuation.{name}' for name in SPOOL_PARAMS)
 
 #: The frame parameters the node declares (of :data:`cdsm_ros.params.FRAMES`).
 FRAME_PARAMS = ('base_frame', 'frame_prefix')
-
-#: Why a set of a followed parameter from outside is refused.
-FOLLOW_REASON = ('{name} follows the actuator ({actuator}): it changes with the actuator '
-                 "(its ~/zero stores a new zero_angle) or with this node's params file, "
-                 'never directly')
-
-
-def _numbers(value) -> str:
-    if isinstance(value, list):
-        return '[' + ', '.join(_numbers(v) for v in value) + ']'
-    return num(value) if isinstance(value, float) else repr(value)
 
 
 def workspace_markers(result: WorkspaceResult, header: Header) -> MarkerArray:
@@ -145,7 +134,7 @@ class WorkspaceNode(Node):
         self._params: Dict[str, object] = declare_robot_parameters(self)
         self._params.update(declare_spec(self, WORKSPACE))
         # Not read_only in the descriptor (that would refuse this node's own updates too):
-        # _on_set_parameters refuses every set but the ones _on_parameter_event makes.
+        # _on_set_parameters refuses every set but the ones its ActuatorFollower makes.
         self._params.update(declare_actuation_parameters(self, SPOOL_PARAMS, read_only=False))
         self._params.update(declare_spec(self, FRAMES, FRAME_PARAMS))
         self._params.update(declare_spec(self, WORKSPACE_NODE))
@@ -154,13 +143,10 @@ class WorkspaceNode(Node):
         except (TypeError, ValueError) as exc:
             raise ValueError(f'{self.get_name()}: {exc}') from None
         actuator = str(self._params.pop('actuator_name'))
-        ns = self.get_namespace().rstrip('/')
+        self._follower = ActuatorFollower(self, actuator, FOLLOWED)
         #: Fully qualified name of the node whose spool parameters this one follows.
-        self.actuator_fqn = actuator if actuator.startswith('/') else f'{ns}/{actuator}'
-        self._following: Optional[int] = None       # thread id while taking the actuator's
+        self.actuator_fqn = self._follower.actuator_fqn
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
-                                 qos_profile_parameter_events)
         self._pub_points = self.create_publisher(PointCloud2, topics.WORKSPACE_POINTS, LATCHED)
         self._pub_markers = self.create_publisher(MarkerArray, topics.WORKSPACE_MARKERS,
                                                   LATCHED)
@@ -220,11 +206,9 @@ class WorkspaceNode(Node):
     def _on_set_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
         # The would-be parameter set: the current values with all the proposed changes, so
         # that related values (cable_length_min and _max) can change together.
-        if self._following != threading.get_ident():
-            followed = [p.name for p in parameters if p.name in FOLLOWED]
-            if followed:
-                return SetParametersResult(successful=False, reason=FOLLOW_REASON.format(
-                    name=', '.join(followed), actuator=self.actuator_fqn))
+        refused = self._follower.refusal(parameters)
+        if refused is not None:
+            return refused
         values = self._current_params()
         for parameter in parameters:
             if parameter.name in values:
@@ -237,36 +221,6 @@ class WorkspaceNode(Node):
             return SetParametersResult(successful=False,
                                        reason=f'{type(exc).__name__}: {exc}')
         return SetParametersResult(successful=True)
-
-    def _on_parameter_event(self, event: ParameterEvent) -> None:
-        """Take the actuator's new spool parameters (declared at its start or changed)."""
-        if event.node != self.actuator_fqn:
-            return
-        changes = {}
-        for parameter in (*event.new_parameters, *event.changed_parameters):
-            if parameter.name in FOLLOWED:
-                value = parameter_value_to_python(parameter.value)
-                if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
-                    value = [float(v) for v in value]
-                if value != list(self.get_parameter(parameter.name).value):
-                    changes[parameter.name] = value
-        if not changes:
-            return
-        self._following = threading.get_ident()
-        try:
-            result = self.set_parameters_atomically(
-                [Parameter(name, value=value) for name, value in changes.items()])
-        except Exception as exc:     # noqa: B902 - a wrong type: keep running, say why
-            result = SetParametersResult(successful=False, reason=f'{type(exc).__name__}: '
-                                                                  f'{exc}')
-        finally:
-            self._following = None
-        text = ', '.join(f'{name} = {_numbers(value)}' for name, value in changes.items())
-        if result.successful:
-            self.get_logger().info(f'{text}: taken from {self.actuator_fqn}')
-        else:
-            self.get_logger().warning(f'{text} from {self.actuator_fqn} not taken: '
-                                      f'{result.reason}; keeping the previous values')
 
     def _compute_on_start(self) -> None:
         self._start_timer.cancel()
