@@ -352,3 +352,39 @@ def test_on_the_twin_the_closed_loop_brings_the_true_tip_within_half_a_millimetr
 def true_error_of(true, state) -> float:
     """Return the distance [m] of the twin's true tip for a motor state from TARGET."""
     return float(np.linalg.norm(true.tip_in_base(np.array(state.position))[:3, 3] - TARGET))
+
+
+def test_the_spool_mapping_follows_the_actuators_zero(ros, suite):
+    """After ~/zero the cable length range moves: the controller plans inside the new one."""
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+    probe = Probe(ros, suite)
+    probe.ready()
+    controller = probe.controller()
+    actuator = next(n for n in suite if n.get_name() == 'actuator_node')
+    before = controller.spool.length_range()
+    pub = probe.node.create_publisher(Float64MultiArray, 'motor_commands', 10)
+    ros.spin_until(lambda: pub.get_subscription_count() >= 2, 10, 'subscribers')
+    pub.publish(Float64MultiArray(data=[1.0, -0.5, 0.25]))
+    ros.spin_until(lambda: np.allclose(probe.lengths[-1].position, [0.075, 0.090, 0.0825],
+                                       atol=1e-5), 10, 'the motors there')
+    zero = probe.node.create_client(Trigger, '/actuator_node/zero')
+    assert ros.call(zero, Trigger.Request(), timeout=10).success
+    stored = list(actuator.get_parameter('actuation.zero_angle').value)
+    assert np.allclose(stored, [1.0, -0.5, 0.25], atol=1e-6)
+    ros.spin_until(lambda: np.allclose(
+        controller.get_parameter('actuation.zero_angle').value, stored), 10,
+        "the tip controller's actuation.zero_angle to follow ~/zero")
+    np.testing.assert_allclose(controller.spool.zero_angle, stored)
+    after = controller.spool.length_range()
+    assert not np.allclose(after[0], before[0])
+    # A target is now planned from the new range (the rest length is at the new zero).
+    probe.send(TARGET)
+    ros.spin_until(lambda: probe.state() in (TipControlState.REACHED, TipControlState.REFUSED),
+                   20, 'a verdict')
+    q = np.array([c.data for c in probe.commands])
+    assert np.all(q >= after[0] - 1e-12) and np.all(q <= after[1] + 1e-12)
+    # Set from anywhere else, it is refused with the reason.
+    result = controller.set_parameters([Parameter('actuation.zero_angle',
+                                                  value=[0.0, 0.0, 0.0])])[0]
+    assert not result.successful and 'follows the actuator (/actuator_node)' in result.reason

@@ -83,7 +83,7 @@ ACTUATION = Spec('actuation', 'actuation.', [
 ], notes='The spool mapping: L = rest_length - winding_sign * spool_radius * (angle - '
          'zero_angle); with `angle_min`/`angle_max` it also fixes the cable length range. '
          'actuator_node declares them all (`zero_angle` writable by the node itself, for '
-         '`~/zero`), motor_sim_node those of the simulator, trial_runner and '
-         'tip_controller those of the limits, workspace_node the spool mapping (it follows '
-         "the actuator's values), tracker_sim_node the true robot's motor names and spool "
-         'mapping.')
+         '`~/zero`), motor_sim_node those of the simulator, trial_runner those of the limits, '
+         "tip_controller those of the limits (its spool mapping follows the actuator's "
+         "values), workspace_node the spool mapping (it follows the actuator's values), "
+         "tracker_sim_node the true robot's motor names and spool mapping.")

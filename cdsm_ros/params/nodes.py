@@ -126,7 +126,8 @@ TIP_CONTROLLER = Spec('tip_controller', '', [
           'node name of the actuator, whose /diagnostics (lifecycle, enabled) say whether it '
           'accepts commands', read_only=True),
 ], notes='Besides these, tip_controller declares `robot.*` and the `actuation.*` parameters '
-         'of the limits (read-only), and `base_frame`, `frame_prefix`.')
+         'of the limits (read-only, but the spool mapping follows the actuator, its '
+         "`~/zero` included, as workspace_node's does), and `base_frame`, `frame_prefix`.")
 
 #: Every table, in the README's order.
 SPECS: Tuple[Spec, ...] = (ROBOT, FRAMES, ACTUATION, ACTUATOR_NODE, WORKSPACE, WORKSPACE_NODE,

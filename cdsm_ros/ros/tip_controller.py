@@ -39,6 +39,12 @@ target replaces the one in progress (a refused one too: the robot then holds). T
 is aborted (no further command) if the actuator leaves the active state, disables its
 drives or its cable lengths stop.
 
+The spool mapping (``actuation.spool_radius``, ``winding_sign``, ``rest_length``,
+``zero_angle``, ``angle_min``, ``angle_max``) follows the actuator's values through
+``/parameter_events`` (:class:`~cdsm_ros.ros.actuator_follow.ActuatorFollower`, as the
+workspace node's): after its ``~/zero`` the cable length range moves, and every motion
+from then on stays inside the new one; set from anywhere else they are refused.
+
 Closed loop: while ``tip_measured`` messages arrive (each within ``measurement_timeout``),
 each one corrects the commands by ``correction_gain`` times the resolved-rate step of the
 measured error (:class:`~cdsm_ros.tip_motion.TipCorrection`), and the target is held (and
@@ -56,6 +62,7 @@ from typing import Deque, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, Vector3Stamped
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -68,6 +75,7 @@ from cdsm_ros.actuator_status import LifecycleState, parse_statuses, status_name
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.rotations import quaternion_to_matrix
 from cdsm_ros.params import FRAMES, TIP_CONTROLLER
+from cdsm_ros.ros.actuator_follow import ActuatorFollower
 from cdsm_ros.ros.conversions import joint_positions
 from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
 from cdsm_ros.ros.node_support import spec_parameter_docs
@@ -78,11 +86,14 @@ from cdsm_ros.tip_motion import limit_step, MotionLimits, plan_tip_motion, TipCo
 from cdsm_ros.tip_motion import TipMotion, Unreachable
 from cdsm_ros.tip_status import Level, TipControlState, TipControlStatus
 from cdsm_ros.trials import TrialLimits
+from cdsm_ros.workspace_box import SPOOL_PARAMS
 
 #: The actuation parameters the limits need (as the trial runner's).
 LIMIT_PARAMS = ('motor_names', 'spool_radius', 'winding_sign', 'rest_length', 'zero_angle',
                 'angle_min', 'angle_max', 'velocity_limit')
 FRAME_PARAMS = ('base_frame', 'frame_prefix')
+#: The spool mapping follows the actuator (its ~/zero), as the workspace node's does.
+FOLLOWED = tuple(f'actuation.{name}' for name in SPOOL_PARAMS)
 WARN_PERIOD = 2.0          # s between repeated warnings of one kind
 #: Own commands remembered to tell them from another node's (a few periods in flight).
 OWN_COMMANDS = 32
@@ -125,10 +136,15 @@ class TipController(Node):
     def __init__(self, node_name: str = 'tip_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         own = declare_spec(self, TIP_CONTROLLER)
-        params = declare_actuation_parameters(self, LIMIT_PARAMS)
+        params = declare_actuation_parameters(
+            self, [n for n in LIMIT_PARAMS if n not in SPOOL_PARAMS])
+        # Not read_only in the descriptor (that would refuse the follower's updates too):
+        # _validate refuses every set of them but the ones its ActuatorFollower makes.
+        params.update(declare_actuation_parameters(self, SPOOL_PARAMS, read_only=False))
         params.update(declare_robot_parameters(self, read_only=True))
         frames = declare_spec(self, FRAMES, FRAME_PARAMS, read_only=True)
         limits = TrialLimits.from_params(params)      # one motor per cable, checked
+        self._limit_params = params
         self.model: RobotModel = limits.model
         self.spool = limits.spool
         self.cable_names = list(params['robot.cable_names'])
@@ -141,9 +157,8 @@ class TipController(Node):
         self._measured_to_base = np.linalg.inv(self._base_in_measured)
         self._set_tunables(own)
         self.limits()                                  # refuse bad values now
-        ns = self.get_namespace().rstrip('/')
-        name = own['actuator_name']
-        self.actuator = name if name.startswith('/') else f'{ns}/{name}'
+        self._follower = ActuatorFollower(self, own['actuator_name'], FOLLOWED)
+        self.actuator = self._follower.actuator_fqn
 
         self.state = State.IDLE
         self.reason = ''
@@ -184,6 +199,7 @@ class TipController(Node):
         self.create_subscription(Float64MultiArray, topics.MOTOR_COMMANDS,
                                  self._on_motor_command, 10)
         self.measured_topic = own['tip_measured_topic']
+        self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._on_set)
         self._timer = self.create_timer(1.0 / self.control_rate, self._tick)
         self._timer.cancel()                            # runs only while engaged
@@ -205,7 +221,27 @@ class TipController(Node):
         self.measurement_timeout = float(values['measurement_timeout'])
         self.lengths_timeout = float(values['lengths_timeout'])
 
+    def _validate(self, changes: List[Parameter]) -> SetParametersResult:
+        """Refuse a spool parameter set from outside, or one the limits refuse."""
+        refused = self._follower.refusal(changes)
+        if refused is not None:
+            return refused
+        if any(p.name in FOLLOWED for p in changes):
+            values = {**self._limit_params, **{p.name: p.value for p in changes
+                                               if p.name in self._limit_params}}
+            try:
+                TrialLimits.from_params(values)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
     def _on_set(self, changes: List[Parameter]) -> None:
+        followed = {p.name: p.value for p in changes if p.name in FOLLOWED}
+        if followed:
+            # The actuator's new mapping (a ~/zero): every motion and solve from now on
+            # keeps inside its cable length range, as the actuator judges commands.
+            self._limit_params.update(followed)
+            self.spool = TrialLimits.from_params(self._limit_params).spool
         names = {'speed_limit', 'tolerance', 'reached_window', 'correction_gain',
                  'measurement_timeout',
                  'lengths_timeout'}
@@ -539,7 +575,8 @@ def _mm(p) -> str:
 #: The parameters as the node declares them, for ``tip_controller --help``.
 HELP_PARAMETERS = {'tip_controller': [
     *spec_parameter_docs(TIP_CONTROLLER),
-    *actuation_parameter_docs(LIMIT_PARAMS),
+    *actuation_parameter_docs([n for n in LIMIT_PARAMS if n not in SPOOL_PARAMS]),
+    *actuation_parameter_docs(SPOOL_PARAMS, read_only=False),
     *robot_parameter_docs(read_only=True),
     *spec_parameter_docs(FRAMES, FRAME_PARAMS, read_only=True),
 ]}
