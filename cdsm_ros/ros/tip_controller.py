@@ -182,9 +182,9 @@ class TipController(Node):
         self._measured_new = False
         self._corrected_at: Optional[float] = None
         self._closed = False
-        #: A target waiting for the first cable_lengths: (position, orientation, frame,
-        #: topic, deadline [s]).
-        self._pending: Optional[Tuple[np.ndarray, Optional[np.ndarray], str, str, float]] = None
+        #: A target waiting for the first cable_lengths: (position, orientation, topic,
+        #: deadline [s]).
+        self._pending: Optional[Tuple[np.ndarray, Optional[np.ndarray], str, float]] = None
         self._inputs: List[Subscription] = []           # cable_lengths, tip_measured
 
         self._cmd_pub = self.create_publisher(Float64MultiArray, topics.CABLE_LENGTH_COMMANDS,
@@ -243,8 +243,7 @@ class TipController(Node):
             self._limit_params.update(followed)
             self.spool = TrialLimits.from_params(self._limit_params).spool
         names = {'speed_limit', 'tolerance', 'reached_window', 'correction_gain',
-                 'measurement_timeout',
-                 'lengths_timeout'}
+                 'measurement_timeout', 'lengths_timeout'}
         if any(p.name in names for p in changes):
             self._set_tunables({n: self.get_parameter(n).value for n in names})
             self.correction.gain = self.correction_gain
@@ -377,7 +376,7 @@ class TipController(Node):
             return
         if self._ready():                   # no fresh lengths (none taken at rest): wait
             self._watch(True)
-            self._pending = (position, orientation, frame, topic,
+            self._pending = (position, orientation, topic,
                              self._now() + self.lengths_timeout + FIRST_LENGTHS_WAIT)
             self._set_state(State.MOVING, f'waiting for {topics.CABLE_LENGTHS}', force=True)
             self._timer.reset()
@@ -507,7 +506,7 @@ class TipController(Node):
     def _start_pending(self) -> None:
         """Plan the waiting target once lengths came; refuse it at its deadline."""
         assert self._pending is not None
-        position, orientation, frame, topic, deadline = self._pending
+        position, orientation, topic, deadline = self._pending
         why = self._ready()
         if why and self._now() < deadline and not self._actuator_ready():
             return
