@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import itertools
 import time
-from typing import Callable, List, Optional
+from typing import Any, Callable, List, Mapping, Optional
+import uuid
 
 import rclpy
 from rclpy.context import Context
@@ -25,6 +26,8 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from waits import wait_until
+
+from cdsm_ros.ros.bringup import create_nodes
 
 _names = itertools.count()
 
@@ -47,6 +50,20 @@ class RosHarness:
     def node(self, name: str = 'probe', **kwargs) -> Node:
         """Create and add a plain helper node with a unique name."""
         return self.add(Node(f'{name}_{next(_names)}', context=self.context, **kwargs))
+
+    def suite(self, prefix: str = 'suite', params: Optional[Mapping[str, Any]] = None,
+              twin: Optional[str] = None) -> List[Node]:
+        """Create bringup's nodes in this context and add them (see :meth:`add`).
+
+        Each suite has a virtual CAN channel of its own (no other test's bus hears its
+        drives) and a small workspace not computed at start; ``params`` override those and
+        the defaults. :meth:`close` destroys the nodes in reverse order, the actuator (drives
+        idle) before the simulator, as ``bringup.destroy_nodes`` does.
+        """
+        values = {'actuation.channel': f'{prefix}_{uuid.uuid4().hex}',
+                  'workspace.samples': 2000, 'workspace.compute_on_start': False,
+                  **(params or {})}
+        return [self.add(node) for node in create_nodes(values, self.context, twin=twin)]
 
     def spin_until(self, condition: Callable[[], object], timeout: float = 10.0,
                    what: Optional[str] = None):

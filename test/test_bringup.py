@@ -21,7 +21,7 @@ from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.paper import PAPER_TABLE_1
 from cdsm_ros.ros import bringup
 from cdsm_ros.ros.actuator_node import ActuatorNode
-from cdsm_ros.ros.bringup import create_nodes, destroy_nodes, NODE_NAMES
+from cdsm_ros.ros.bringup import NODE_NAMES
 from cdsm_ros.ros.kinematics_node import KinematicsNode
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 from cdsm_ros.ros.runtime import NodeThreadsExecutor
@@ -34,15 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture
 def suite(ros):
-    nodes = create_nodes({'actuation.channel': f'bringup_{uuid.uuid4().hex}',
-                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
-                         context=ros.context)
-    for node in nodes:
-        ros.executor.add_node(node)
-    yield nodes
-    for node in nodes:
-        ros.executor.remove_node(node)
-    destroy_nodes(nodes)
+    return ros.suite('bringup')
 
 
 def test_motor_command_to_tip_pose(ros, suite):
@@ -80,19 +72,14 @@ def test_motor_command_to_tip_pose(ros, suite):
 
 
 def test_with_a_twin_the_tip_controller_closes_its_loop_on_the_twins_tracker(ros):
-    nodes = create_nodes({'actuation.channel': f'bringup_{uuid.uuid4().hex}',
-                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
-                         context=ros.context, twin=str(REPO / 'config' / 'twin.yaml'))
-    try:
-        tip = next(n for n in nodes if isinstance(n, TipController))
-        tracker = next(n for n in nodes if n.get_name() == 'tracker_sim_node')
-        assert tip.get_parameter('tip_measured_topic').value == tracker.settings.topic
-        assert tip.get_parameter('measured_frame').value == tracker.settings.frame_id
-        # config/twin.yaml mounts the tracker over the robot: [0.1, -0.05, 0.6, 1, 0, 0, 0].
-        assert_allclose(tip.get_parameter('base_in_measured_frame').value,
-                        [0.1, -0.05, 0.6, 1.0, 0.0, 0.0, 0.0], atol=1e-12)
-    finally:
-        destroy_nodes(nodes)
+    nodes = ros.suite('bringup', twin=str(REPO / 'config' / 'twin.yaml'))
+    tip = next(n for n in nodes if isinstance(n, TipController))
+    tracker = next(n for n in nodes if n.get_name() == 'tracker_sim_node')
+    assert tip.get_parameter('tip_measured_topic').value == tracker.settings.topic
+    assert tip.get_parameter('measured_frame').value == tracker.settings.frame_id
+    # config/twin.yaml mounts the tracker over the robot: [0.1, -0.05, 0.6, 1, 0, 0, 0].
+    assert_allclose(tip.get_parameter('base_in_measured_frame').value,
+                    [0.1, -0.05, 0.6, 1.0, 0.0, 0.0, 0.0], atol=1e-12)
 
 
 def test_workspace_service_under_bringup(ros, suite):

@@ -8,7 +8,6 @@ quantities within five standard errors here, not three: see the test; the residu
 """
 
 import json
-import uuid
 
 from conftest import DEFAULT_PARAMS, REPO
 import pytest
@@ -17,7 +16,6 @@ import yaml
 
 from cdsm_ros.cli import main
 from cdsm_ros.params.file import load_params
-from cdsm_ros.ros.bringup import create_nodes
 from cdsm_ros.ros.recorder import Recorder
 from cdsm_ros.ros.trial_runner import TrialRunner
 from cdsm_ros.trials import parse_trial, TrialLimits
@@ -34,15 +32,12 @@ def test_calibration_trial_on_the_twin_recovers_the_true_robot(ros, tmp_path, ca
     # The whole suite shares the test's one executor thread, and the full test run loads
     # the machine: drive timeouts of 2 s (not 0.5) and no start-up workspace computation keep
     # a stall from making the robot safe mid-trial (seen once: no heartbeat for 0.54 s).
-    params = {**CONFIGURED, 'actuation.channel': f'cal_{uuid.uuid4().hex}',
-              'workspace.samples': 2000, 'workspace.compute_on_start': False,
-              'tip_measured_topic': '', 'actuation.heartbeat_timeout': 2.0,
-              'actuation.feedback_timeout': 2.0}
-    for node in create_nodes(params, ros.context, twin=str(TWIN)):
-        ros.add(node)
+    # The defaults are config/cdsm.yaml's (CONFIGURED: test_params_spec checks they agree).
+    ros.suite('cal', {'tip_measured_topic': '', 'actuation.heartbeat_timeout': 2.0,
+                      'actuation.feedback_timeout': 2.0}, twin=str(TWIN))
     spec = yaml.safe_load(TRIAL.read_text())
     spec.update(ramp_time=0.2, hold_time=0.5)            # shorter than the shipped trial
-    trial = parse_trial(spec, TrialLimits.from_params(params), 'calibration')
+    trial = parse_trial(spec, TrialLimits.from_params(CONFIGURED), 'calibration')
     bag = tmp_path / 'cal'
     recorder = ros.add(Recorder(str(bag), context=ros.context))
 

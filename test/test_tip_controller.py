@@ -1,7 +1,6 @@
 """tip_controller in-process with the suite (simulated drives): targets reached, refused, held."""
 
 from pathlib import Path
-import uuid
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, Vector3Stamped
@@ -14,7 +13,6 @@ from std_msgs.msg import Float64MultiArray
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.params.file import load_params
-from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
 from cdsm_ros.ros.tip_controller import TipController
 from cdsm_ros.tip_ik import solve_tip
 from cdsm_ros.tip_motion import MotionLimits
@@ -27,15 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture
 def suite(ros):
-    nodes = create_nodes({'actuation.channel': f'tip_{uuid.uuid4().hex}',
-                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
-                         context=ros.context)
-    for node in nodes:
-        ros.executor.add_node(node)
-    yield nodes
-    for node in nodes:
-        ros.executor.remove_node(node)
-    destroy_nodes(nodes)
+    return ros.suite('tip')
 
 
 class Probe:
@@ -254,17 +244,8 @@ class Tracker:
 @pytest.fixture
 def closed_suite(ros):
     # The tracker's frame: the base 0.6 m away, upside down (180 deg about x).
-    nodes = create_nodes({'actuation.channel': f'tip_{uuid.uuid4().hex}',
-                          'workspace.samples': 2000, 'workspace.compute_on_start': False,
-                          'measured_frame': 'tracker',
-                          'base_in_measured_frame': [0.1, -0.05, 0.6, 1.0, 0.0, 0.0, 0.0]},
-                         context=ros.context)
-    for node in nodes:
-        ros.executor.add_node(node)
-    yield nodes
-    for node in nodes:
-        ros.executor.remove_node(node)
-    destroy_nodes(nodes)
+    return ros.suite('tip', {'measured_frame': 'tracker',
+                             'base_in_measured_frame': [0.1, -0.05, 0.6, 1.0, 0.0, 0.0, 0.0]})
 
 
 def test_the_closed_loop_corrects_a_model_mismatch_and_falls_back_when_stale(
@@ -317,36 +298,27 @@ def test_on_the_twin_the_closed_loop_brings_the_true_tip_within_half_a_millimetr
     open_error = np.linalg.norm(true.tip_in_base(
         config.spool.lengths_to_angles(open_loop.cable_lengths))[:3, 3] - TARGET)
     assert open_error > 2e-3
-    nodes = create_nodes({'actuation.channel': f'tip_{uuid.uuid4().hex}',
-                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
-                         context=ros.context, twin=str(twin))
-    for node in nodes:
-        ros.executor.add_node(node)
-    try:
-        probe = Probe(ros, nodes)
-        states = []
-        probe.node.create_subscription(JointState, 'motor_states', states.append, 100)
-        probe.ready()
-        ros.spin_until(lambda: states, 10, 'motor states')
-        probe.send(TARGET)
-        start = len(states)
+    nodes = ros.suite('tip', twin=str(twin))
+    probe = Probe(ros, nodes)
+    states = []
+    probe.node.create_subscription(JointState, 'motor_states', states.append, 100)
+    probe.ready()
+    ros.spin_until(lambda: states, 10, 'motor states')
+    probe.send(TARGET)
+    start = len(states)
 
-        def held() -> bool:         # 50 motor states (0.5 s) in a row within 0.5 mm
-            last = states[max(start, len(states) - 50):]
-            return len(last) == 50 and all(true_error_of(true, s) < 5e-4 for s in last)
-        ros.spin_until(lambda: probe.statuses and probe.statuses[-1].mode == 'closed loop'
-                       and held(), 30, 'the true tip within 0.5 mm for 0.5 s')
-        # Reached, though each measured error is about 0.3 mm (the tracker's noise): the
-        # mean over reached_window is within the 50 um tolerance (it never was, one by one).
-        ros.spin_until(lambda: probe.state() is TipControlState.REACHED, 10,
-                       'reached in closed loop')
-        assert probe.statuses[-1].error_m <= 2 * probe.controller().tolerance
-        speeds = np.abs([v for s in states for v in s.velocity])
-        assert speeds.max() <= config.velocity_limit * (1 + 1e-6)
-    finally:
-        for node in nodes:
-            ros.executor.remove_node(node)
-        destroy_nodes(nodes)
+    def held() -> bool:         # 50 motor states (0.5 s) in a row within 0.5 mm
+        last = states[max(start, len(states) - 50):]
+        return len(last) == 50 and all(true_error_of(true, s) < 5e-4 for s in last)
+    ros.spin_until(lambda: probe.statuses and probe.statuses[-1].mode == 'closed loop'
+                   and held(), 30, 'the true tip within 0.5 mm for 0.5 s')
+    # Reached, though each measured error is about 0.3 mm (the tracker's noise): the
+    # mean over reached_window is within the 50 um tolerance (it never was, one by one).
+    ros.spin_until(lambda: probe.state() is TipControlState.REACHED, 10,
+                   'reached in closed loop')
+    assert probe.statuses[-1].error_m <= 2 * probe.controller().tolerance
+    speeds = np.abs([v for s in states for v in s.velocity])
+    assert speeds.max() <= config.velocity_limit * (1 + 1e-6)
 
 
 def true_error_of(true, state) -> float:

@@ -2,11 +2,9 @@
 
 from pathlib import Path
 import re
-import uuid
 
 from geometry_msgs.msg import PointStamped, PoseStamped
 
-from cdsm_ros.ros.bringup import create_nodes, destroy_nodes
 from cdsm_ros.topics import SUITE_TOPICS, TOPICS
 
 README = Path(__file__).resolve().parents[1] / 'README.md'
@@ -43,46 +41,37 @@ def test_every_table_topic_is_in_the_readme():
 
 
 def test_the_running_suite_publishes_and_subscribes_as_the_table_says(ros):
-    nodes = create_nodes({'actuation.channel': f'topics_{uuid.uuid4().hex}',
-                          'workspace.samples': 2000, 'workspace.compute_on_start': False},
-                         context=ros.context, twin=str(TWIN))
-    for node in nodes:              # spinning: the lazy subscriptions follow events
-        ros.executor.add_node(node)
-    try:
-        probe = ros.node('topics_probe')
+    nodes = ros.suite('topics', twin=str(TWIN))     # spinning: lazy subscriptions follow
+    probe = ros.node('topics_probe')
 
-        def absolute(name):
-            return name if name.startswith('/') else '/' + name
+    def absolute(name):
+        return name if name.startswith('/') else '/' + name
 
-        def graph(node, kind):
-            get = (probe.get_publisher_names_and_types_by_node if kind == 'pub'
-                   else probe.get_subscriber_names_and_types_by_node)
-            try:
-                return {n: set(t) for n, t in get(node, '/')}
-            except Exception:          # the node is not discovered yet
-                return {}
-        names = {n.get_name() for n in nodes}
-        wanted = [(node, kind, absolute(t.name), t.msg_type) for t in TOPICS
-                  for kind, ends in (('pub', t.publishers), ('sub', t.subscribers))
-                  for node in ends if node in names]
-        lazy = [(node, 'sub', absolute(t.name), t.msg_type) for t in TOPICS
-                for node in t.lazy]
-        assert wanted and lazy and all(w in wanted for w in lazy)
+    def graph(node, kind):
+        get = (probe.get_publisher_names_and_types_by_node if kind == 'pub'
+               else probe.get_subscriber_names_and_types_by_node)
+        try:
+            return {n: set(t) for n, t in get(node, '/')}
+        except Exception:          # the node is not discovered yet
+            return {}
+    names = {n.get_name() for n in nodes}
+    wanted = [(node, kind, absolute(t.name), t.msg_type) for t in TOPICS
+              for kind, ends in (('pub', t.publishers), ('sub', t.subscribers))
+              for node in ends if node in names]
+    lazy = [(node, 'sub', absolute(t.name), t.msg_type) for t in TOPICS
+            for node in t.lazy]
+    assert wanted and lazy and all(w in wanted for w in lazy)
 
-        def missing(among):
-            return [w for w in among if w[3] not in graph(w[0], w[1]).get(w[2], set())]
-        ros.spin_until(lambda: not missing(set(wanted) - set(lazy)), 10,
-                       'every topic of the table in the graph')
-        # At rest (nothing listens to the kinematics, no tip target) the lazy ones are not
-        # taken; a tip_pose subscriber and a tip target make their nodes take them.
-        assert missing(lazy) == lazy
-        probe.create_subscription(PoseStamped, 'tip_pose', lambda m: None, 10)
-        target = probe.create_publisher(PointStamped, 'tip_target', 10)
-        msg = PointStamped()
-        msg.header.frame_id, msg.point.z = 'cdsm_base', 0.08
-        ros.spin_until(lambda: target.publish(msg) or not missing(lazy), 10,
-                       'the lazy subscriptions taken')
-    finally:
-        for node in nodes:
-            ros.executor.remove_node(node)
-        destroy_nodes(nodes)
+    def missing(among):
+        return [w for w in among if w[3] not in graph(w[0], w[1]).get(w[2], set())]
+    ros.spin_until(lambda: not missing(set(wanted) - set(lazy)), 10,
+                   'every topic of the table in the graph')
+    # At rest (nothing listens to the kinematics, no tip target) the lazy ones are not
+    # taken; a tip_pose subscriber and a tip target make their nodes take them.
+    assert missing(lazy) == lazy
+    probe.create_subscription(PoseStamped, 'tip_pose', lambda m: None, 10)
+    target = probe.create_publisher(PointStamped, 'tip_target', 10)
+    msg = PointStamped()
+    msg.header.frame_id, msg.point.z = 'cdsm_base', 0.08
+    ros.spin_until(lambda: target.publish(msg) or not missing(lazy), 10,
+                   'the lazy subscriptions taken')

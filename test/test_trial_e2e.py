@@ -27,7 +27,6 @@ import yaml
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.report import make_report
 from cdsm_ros.ros.actuator_node import ActuatorNode
-from cdsm_ros.ros.bringup import create_nodes
 from cdsm_ros.ros.recorder import Recorder
 from cdsm_ros.ros.trial_runner import TrialRunner
 from cdsm_ros.trials import parse_trial, TrialLimits
@@ -42,10 +41,7 @@ STEPS = [
 
 @pytest.fixture
 def suite(ros):
-    # A channel of its own, so no other test's virtual bus hears these drives.
-    params = {'actuation.channel': f'e2e_{uuid.uuid4().hex}', 'workspace.samples': 2000}
-    for node in create_nodes(params, ros.context):
-        ros.add(node)
+    ros.suite('e2e', {'workspace.compute_on_start': True})     # as it always was here
     return ros
 
 
