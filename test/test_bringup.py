@@ -159,6 +159,33 @@ def test_cdsm_run_once_reproduces_the_paper(tmp_path):
     assert proc.stderr.count('cdsm run: stopped; drives idle') == 1, proc.stderr
 
 
+def test_cdsm_run_serving_keeps_no_subscription_of_its_table(ros, tmp_path):
+    # The table's runner kept cable_lengths and tip_pose while the suite served: the
+    # kinematics node then computed a tip pose for every input, for nobody (27 % of a core).
+    params = tmp_path / 'run.yaml'
+    params.write_text((Path(__file__).parent.parent / 'config' / 'cdsm.yaml').read_text()
+                      .replace('channel: cdsm_sim', f'channel: run_{uuid.uuid4().hex}')
+                      .replace('compute_on_start: true', 'compute_on_start: false'))
+    # In the test session's domain (conftest.py), where the harness's probe lives.
+    with Command([BIN / 'cdsm', 'run', '--params', params],
+                 int(os.environ['ROS_DOMAIN_ID'])) as cmd:
+        cmd.wait_for('serving:', 90)
+        probe = ros.node('run_probe')
+
+        def subscribers(topic):
+            return sorted(i.node_name for i in probe.get_subscriptions_info_by_topic(topic))
+        # The suite's other endpoints, made before the table's, are known to the probe...
+        ros.spin_until(lambda: subscribers('/tip_target') == ['tip_controller']
+                       and 'actuator_node' in subscribers('/cable_length_commands'), 30,
+                       'the suite discovered')
+        # ... and nothing takes the measurements the table needed.
+        ros.spin_until(lambda: subscribers('/tip_pose') == []
+                       and subscribers('/cable_lengths') == [], 30,
+                       'no subscriber of tip_pose and cable_lengths while serving')
+        cmd.send(signal.SIGINT)
+        assert_clean(cmd, 'cdsm run: stopped; drives idle')
+
+
 def test_cdsm_run_refuses_a_bad_params_file(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/**:\n  ros__parameters: [1\n')

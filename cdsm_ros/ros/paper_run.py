@@ -60,10 +60,11 @@ class PaperTableRunner(Node):
         # Reentrant (the state is guarded by the condition): in one mutually exclusive group
         # the 100 Hz cable_lengths, created first, would always win and starve tip_pose.
         group = ReentrantCallbackGroup()
-        self.create_subscription(JointState, topics.CABLE_LENGTHS, self._on_lengths, 10,
-                                 callback_group=group)
-        self.create_subscription(PoseStamped, topics.TIP_POSE, self._on_tip, 10,
-                                 callback_group=group)
+        self._inputs = [
+            self.create_subscription(JointState, topics.CABLE_LENGTHS, self._on_lengths, 10,
+                                     callback_group=group),
+            self.create_subscription(PoseStamped, topics.TIP_POSE, self._on_tip, 10,
+                                     callback_group=group)]
 
     def _store(self, table: Dict[int, object], msg) -> None:
         with self._cond:
@@ -77,6 +78,20 @@ class PaperTableRunner(Node):
 
     def _on_tip(self, msg: PoseStamped) -> None:
         self._store(self._tips, msg)
+
+    def finish(self) -> None:
+        """Drop the table's subscriptions once it is played.
+
+        Kept while the suite serves, they made the kinematics node (which builds its outputs
+        only while something subscribes) compute a tip pose for every ``cable_lengths``
+        message, for nobody: ``cdsm run`` at rest took 27 % of a core on a 2-core machine.
+        """
+        inputs, self._inputs = self._inputs, []
+        for subscription in inputs:
+            self.destroy_subscription(subscription)
+        with self._cond:
+            self._lengths.clear()
+            self._tips.clear()
 
     def cancel(self) -> None:
         """Stop the table: a :meth:`measure` waiting (or called later) raises TableCancelled.
@@ -232,6 +247,7 @@ def run_suite(params: Optional[str] = None, *, once: bool = False, timeout: floa
                 # Waits on messages, so it runs beside the executor rather than in a callback.
                 try:
                     play_table(runner, out, timeout)
+                    runner.finish()
                     table_done.set_result(0)
                 except TimeoutError as exc:
                     err(f'{exc}')
