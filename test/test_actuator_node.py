@@ -187,6 +187,23 @@ def test_motor_states_go_out_only_while_someone_subscribes(ros):
     assert motors[-1].name == node.motor_names and len(sent) >= 3
 
 
+def test_cable_lengths_go_out_only_while_someone_subscribes(ros):
+    channel = f'test-{uuid.uuid4().hex}'
+    node = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides(
+        {'actuation.channel': channel, **FAST})))
+    sent, real = [], node._cable_pub.publish
+    node._cable_pub.publish = lambda msg: sent.append(msg) or real(msg)     # a spy
+    probe = ros.node('probe')
+    motors = []
+    probe.create_subscription(JointState, 'motor_states', motors.append, 50)
+    ros.spin_until(lambda: len(motors) >= 20, what='20 motor_states messages')
+    assert sent == []
+    cables = []
+    probe.create_subscription(JointState, 'cable_lengths', cables.append, 50)
+    ros.spin_until(lambda: len(cables) >= 3, what='cable_lengths once subscribed')
+    assert cables[-1].name == node.cable_names and len(sent) >= 3
+
+
 def test_motor_commands_become_can_frames_and_cable_lengths(rig):
     observer = can.Bus(interface='virtual', channel=rig.channel, receive_own_messages=False)
     try:

@@ -478,15 +478,18 @@ class ActuatorNode(LifecycleNode):
                 self._was_unhealthy = False
                 self.get_logger().info('all motors fresh and without errors: cable lengths '
                                        'resumed')
-            spool = self.controller.spool
             positions = [s.position for s in states]
             velocities = [s.velocity for s in states]
-            msg = JointState()
-            msg.header.stamp = stamp
-            msg.name = self.cable_names
-            msg.position = spool.angles_to_lengths(positions).tolist()
-            msg.velocity = spool.velocities_to_length_rates(velocities).tolist()
-            self._cable_pub.publish(msg)
+            # Only while someone listens, as the motor states: at rest the kinematics node and
+            # the tip controller take none, and each was a message at the encoder rate.
+            if self._cable_pub.get_subscription_count():
+                spool = self.controller.spool
+                msg = JointState()
+                msg.header.stamp = stamp
+                msg.name = self.cable_names
+                msg.position = spool.angles_to_lengths(positions).tolist()
+                msg.velocity = spool.velocities_to_length_rates(velocities).tolist()
+                self._cable_pub.publish(msg)
             fresh = range(len(states))
         else:
             if not self._was_unhealthy:
@@ -498,7 +501,7 @@ class ActuatorNode(LifecycleNode):
             positions = [states[i].position for i in fresh]
             velocities = [states[i].velocity for i in fresh]
         # Motor states only while someone listens (a bag, the trial runner, `ros2 topic
-        # echo`): at rest nothing else needs them, and each costs a message at the encoder rate.
+        # echo`): at rest nothing needs them.
         if fresh and self._motor_pub.get_subscription_count():
             msg = JointState()
             msg.header.stamp = stamp
