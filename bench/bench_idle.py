@@ -7,6 +7,8 @@ The suite is started as a new user starts it, with the default params file
   ``tip_controller``, one process each, as ``launch/cdsm.launch.py`` starts them (the
   installed executables in ``lib/cdsm_ros``, ``--ros-args --params-file config/cdsm.yaml``);
 - ``bringup``: the whole suite in one process;
+- ``run``: ``cdsm run --params config/cdsm.yaml`` (``make run``: the suite in one process
+  and the paper's table played through it) serving at rest after the table;
 - ``baseline``: a process that only spins an empty rclpy node on a SingleThreadedExecutor.
 
 Each layout runs alone, in a private ``ROS_DOMAIN_ID`` with
@@ -33,7 +35,7 @@ per node, each on it unless the node's class names its own executor
 (:func:`cdsm_ros.ros.runtime.node_executor`). ``default`` is the executables as installed.
 
 Run: ``.venv/bin/python bench/bench_idle.py [--seconds S] [--repeats N] [--layouts separate
-bringup] [--executors default events single_threaded]``. Prints one JSON object.
+bringup run] [--executors default events single_threaded]``. Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ LAYOUTS: Dict[str, Sequence[str]] = {
     'baseline': ('empty_node',),
     'separate': ('actuator_node', 'kinematics_node', 'workspace_node', 'tip_controller'),
     'bringup': ('bringup',),
+    'run': ('cdsm_run',),
 }
 
 #: Executor choices of ``--executors`` ('default': the executables as installed).
@@ -141,7 +144,13 @@ def run_node(name: str, executor: str, args: List[str]) -> int:
 
 
 def command(name: str, executor: str, namespace: str) -> List[str]:
-    """Return the command line of one process of a layout, its nodes in ``namespace``."""
+    """Return the command line of one process of a layout, its nodes in ``namespace``.
+
+    ``cdsm run`` takes no ROS arguments but its params file: its nodes are in ``/`` and it
+    runs as installed whatever ``executor`` says.
+    """
+    if name == 'cdsm_run':
+        return [str(Path(sys.prefix) / 'bin' / 'cdsm'), 'run', '--params', str(PARAMS)]
     if executor == 'default' and name != 'empty_node':
         head = [str(EXECUTABLES / name)]
     else:
@@ -191,17 +200,21 @@ def _children_cpu(pid: int) -> float:
 #: A tip pose needs the actuator (the lengths) and the kinematics node.
 UP_SIGNS = {'actuator_node': 'tip_pose', 'kinematics_node': 'tip_pose',
             'workspace_node': 'workspace/points', 'bringup': 'workspace/points',
-            'empty_node': 'empty_node', 'tip_controller': 'tip_controller'}
+            'cdsm_run': 'workspace/points', 'empty_node': 'empty_node',
+            'tip_controller': 'tip_controller'}
 #: Processes that are up once their node is in the graph (they publish nothing at rest).
 UP_BY_NAME = ('empty_node', 'tip_controller')
+#: Processes that are up once their output says so too (``cdsm run``: the table is played).
+UP_BY_OUTPUT = {'cdsm_run': 'serving:'}
 
 
 def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, namespace: str,
-             timeout: float) -> None:
+             timeout: float, logs: Path) -> None:
     """Wait until every process is up (:data:`UP_SIGNS`) or has exited (it failed).
 
     Up also means that no process has a child left (the workspace worker of
-    ``compute_on_start`` has exited).
+    ``compute_on_start`` has exited), and for :data:`UP_BY_OUTPUT` that its log (in
+    ``logs``) has the line.
     """
     import rclpy
     from rclpy.context import Context
@@ -235,6 +248,9 @@ def _wait_up(procs: Dict[str, subprocess.Popen], domain: int, namespace: str,
                 alive -= pose
         if any(_descendants(procs[n].pid) for n in alive):
             return False
+        if any(text not in (logs / f'{n}.log').read_text()
+               for n, text in UP_BY_OUTPUT.items() if n in alive):
+            return False
         return {UP_SIGNS[n] for n in alive} <= seen
     deadline = time.monotonic() + timeout
     try:
@@ -257,8 +273,8 @@ def measure_layout(layout: str, executor: str, seconds: float, settle: float) ->
     names = LAYOUTS[layout]
     domain = random.randint(30, 101)        # 0..101: ports clear of the ephemeral range
     # A namespace of its own too: a test run that happens to share the domain cannot feed
-    # this suite, nor be mistaken for it.
-    namespace = f'/idle_bench_{random.getrandbits(32):08x}'
+    # this suite, nor be mistaken for it (cdsm run takes none: see command()).
+    namespace = '' if layout == 'run' else f'/idle_bench_{random.getrandbits(32):08x}'
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain),
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'AMENT_PREFIX_PATH': sys.prefix,
            'RCUTILS_COLORIZED_OUTPUT': '0', 'PYTHONDONTWRITEBYTECODE': '1'}
@@ -271,7 +287,7 @@ def measure_layout(layout: str, executor: str, seconds: float, settle: float) ->
                     command(name, executor, namespace), env=env, stdout=log,
                     stderr=subprocess.STDOUT, start_new_session=True, cwd=HERE.parent)
         try:
-            _wait_up(procs, domain, namespace, UP_TIMEOUT)
+            _wait_up(procs, domain, namespace, UP_TIMEOUT, Path(logs.name))
         except RuntimeError as exc:
             raise RuntimeError(f'{layout} ({executor}): {exc}; logs:\n' + _logs(logs.name))
         time.sleep(settle)
@@ -348,7 +364,7 @@ def main(argv=None) -> dict:
                         help='measurement window per layout [s] (default 30)')
     parser.add_argument('--settle', type=float, default=3.0,
                         help='rest between the layout being up and the window [s]')
-    parser.add_argument('--layouts', nargs='+', default=['separate', 'bringup'],
+    parser.add_argument('--layouts', nargs='+', default=['separate', 'bringup', 'run'],
                         choices=[k for k in LAYOUTS if k != 'baseline'],
                         help='suite layouts to measure (the baseline always runs)')
     parser.add_argument('--executors', nargs='+', default=['default'],
@@ -369,6 +385,8 @@ def main(argv=None) -> dict:
     for _ in range(max(1, args.repeats)):
         for executor in args.executors:
             for layout in args.layouts:
+                if layout == 'run' and executor != 'default':
+                    continue                    # cdsm run takes no executor choice
                 key = layout if executor == 'default' else f'{layout}/{executor}'
                 runs.setdefault(key, []).append(
                     measure_layout(layout, executor, args.seconds, args.settle))
