@@ -1052,6 +1052,10 @@ def _verdict(key: str, entry: Dict[str, Any]) -> str:
              f'{entry["motor_states_without_tip_pose"]}: {mark(entry["sustained_no_loss"])}']
     for path in ('command', 'sensing'):
         ratio = entry.get(f'{path}_over_relay')
+        if f'{path}_over_relay' not in entry:       # --only without relay: nothing to judge
+            parts.append(f'{path} p50 {entry[f"{path}_p50_us"]} us (no relay in this run: '
+                         'not judged)')
+            continue
         parts.append(f'{path} p50 {entry[f"{path}_p50_us"]} us = {ratio} x relay (<= '
                      f'{GOAL_RATIO:g}): {mark(ratio is not None and ratio <= GOAL_RATIO)}')
     return '; '.join(parts)
