@@ -170,38 +170,25 @@ def test_cable_names_must_match_the_motor_count(ros):
 # --- commands --------------------------------------------------------------------------------
 
 
-def test_motor_states_go_out_only_while_someone_subscribes(ros):
+@pytest.mark.parametrize('topic, publisher, names, other', [
+    ('motor_states', '_motor_pub', 'motor_names', 'cable_lengths'),
+    ('cable_lengths', '_cable_pub', 'cable_names', 'motor_states')])
+def test_states_go_out_only_while_someone_subscribes(ros, topic, publisher, names, other):
     channel = f'test-{uuid.uuid4().hex}'
     node = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides(
         {'actuation.channel': channel, **FAST})))
-    sent, real = [], node._motor_pub.publish
-    node._motor_pub.publish = lambda msg: sent.append(msg) or real(msg)     # a spy
+    sent, pub = [], getattr(node, publisher)
+    real = pub.publish
+    pub.publish = lambda msg: sent.append(msg) or real(msg)     # a spy
     probe = ros.node('probe')
-    cables = []
-    probe.create_subscription(JointState, 'cable_lengths', cables.append, 50)
-    ros.spin_until(lambda: len(cables) >= 20, what='20 cable_lengths messages')
+    others = []                 # the other topic subscribed: measurements are coming
+    probe.create_subscription(JointState, other, others.append, 50)
+    ros.spin_until(lambda: len(others) >= 20, what=f'20 {other} messages')
     assert sent == []
-    motors = []
-    probe.create_subscription(JointState, 'motor_states', motors.append, 50)
-    ros.spin_until(lambda: len(motors) >= 3, what='motor_states once subscribed')
-    assert motors[-1].name == node.motor_names and len(sent) >= 3
-
-
-def test_cable_lengths_go_out_only_while_someone_subscribes(ros):
-    channel = f'test-{uuid.uuid4().hex}'
-    node = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides(
-        {'actuation.channel': channel, **FAST})))
-    sent, real = [], node._cable_pub.publish
-    node._cable_pub.publish = lambda msg: sent.append(msg) or real(msg)     # a spy
-    probe = ros.node('probe')
-    motors = []
-    probe.create_subscription(JointState, 'motor_states', motors.append, 50)
-    ros.spin_until(lambda: len(motors) >= 20, what='20 motor_states messages')
-    assert sent == []
-    cables = []
-    probe.create_subscription(JointState, 'cable_lengths', cables.append, 50)
-    ros.spin_until(lambda: len(cables) >= 3, what='cable_lengths once subscribed')
-    assert cables[-1].name == node.cable_names and len(sent) >= 3
+    got = []
+    probe.create_subscription(JointState, topic, got.append, 50)
+    ros.spin_until(lambda: len(got) >= 3, what=f'{topic} once subscribed')
+    assert got[-1].name == getattr(node, names) and len(sent) >= 3
 
 
 def test_motor_commands_become_can_frames_and_cable_lengths(rig):
