@@ -161,7 +161,7 @@ def test_cdsm_run_once_reproduces_the_paper(tmp_path):
 
 def test_cdsm_run_serving_keeps_no_subscription_of_its_table(ros, tmp_path):
     # The table's runner kept cable_lengths and tip_pose while the suite served: the
-    # kinematics node then computed a tip pose for every input, for nobody (27 % of a core).
+    # kinematics node then computed a tip pose for every input, for nobody (24 % of a core).
     params = tmp_path / 'run.yaml'
     params.write_text((Path(__file__).parent.parent / 'config' / 'cdsm.yaml').read_text()
                       .replace('channel: cdsm_sim', f'channel: run_{uuid.uuid4().hex}')

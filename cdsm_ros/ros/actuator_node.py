@@ -6,14 +6,14 @@ motor_commands : std_msgs/Float64MultiArray (sub)
     Target motor angles [rad], one per motor in ``actuation.motor_names`` order.
 cable_length_commands : std_msgs/Float64MultiArray (sub)
     Target cable lengths [m], turned into motor angles through the spool mapping.
-motor_states : sensor_msgs/JointState (pub, while active)
+motor_states : sensor_msgs/JointState (pub, while active and subscribed)
     Measured position [rad] and velocity [rad/s] of every motor whose encoder feedback is
     fresh (a stale motor is left out of the message, never reported with an old value).
     Published as each measurement completes (every motor has sent an encoder frame since
     the last message: once per ``actuation.encoder_rate`` period), from the CAN receive
     thread, so no measurement waits for a timer or is skipped by it; while measurements do
     not complete (a silent drive), at ``actuation.control_rate`` with the fresh motors.
-cable_lengths : sensor_msgs/JointState (pub, while active)
+cable_lengths : sensor_msgs/JointState (pub, while active and subscribed)
     Measured cable lengths [m] and rates [m/s], names ``robot.cable_names``; published only
     while every drive is fresh (heartbeat and encoder) and none reports an error, with the
     stamp of the ``motor_states`` message of the same measurement.

@@ -84,7 +84,7 @@ class PaperTableRunner(Node):
 
         Kept while the suite serves, they made the kinematics node (which builds its outputs
         only while something subscribes) compute a tip pose for every ``cable_lengths``
-        message, for nobody: ``cdsm run`` at rest took 27 % of a core on a 2-core machine.
+        message, for nobody: ``cdsm run`` at rest took 24 % of a core on a 2-core machine.
         """
         inputs, self._inputs = self._inputs, []
         for subscription in inputs:
