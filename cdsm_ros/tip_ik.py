@@ -80,10 +80,8 @@ class TipSolution:
         }
 
 
-def _with_motor(result: IkResult, spool: SpoolMapping, motor_names) -> str:
-    """Append to ``result.limit`` the motor (and its angle) of each binding cable."""
-    assert result.cable_lengths is not None
-    angles = spool.lengths_to_angles(result.cable_lengths)
+def _with_motor(result: IkResult, angles: np.ndarray, motor_names) -> str:
+    """Append to ``result.limit`` the motor (and its ``angles`` [rad]) of each binding cable."""
     notes = [f'{motor_names[i]} at {angles[i]:.4f} rad' for i in result.bound
              if 0 <= i < len(motor_names)]
     return f'{result.limit} ({", ".join(notes)})' if notes else result.limit
@@ -131,7 +129,8 @@ def solve_tip(model: RobotModel, spool: SpoolMapping, position, orientation=None
                             start_lengths=start_lengths, **options)
     assert result.cable_lengths is not None
     # The box is the image of the angle limits: the angles are inside them up to rounding.
-    angles = np.clip(spool.lengths_to_angles(result.cable_lengths), *spool.angle_range())
+    raw = spool.lengths_to_angles(result.cable_lengths)
+    angles = np.clip(raw, *spool.angle_range())
     names = list(motor_names or [f'motor_{i + 1}' for i in range(n)])
-    limit = '' if result.reachable else _with_motor(result, spool, names)
+    limit = '' if result.reachable else _with_motor(result, raw, names)
     return TipSolution(result, angles, limit)

@@ -20,11 +20,23 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import qos_profile_parameter_events
 
 from cdsm_ros.numfmt import num
+from cdsm_ros.workspace_box import SPOOL_PARAMS
+
+#: The spool mapping's parameters (``actuation.*``), which the workspace node and the tip
+#: controller follow.
+SPOOL_FOLLOWED = tuple(f'actuation.{name}' for name in SPOOL_PARAMS)
 
 #: Why a set of a followed parameter from outside is refused.
 FOLLOW_REASON = ('{name} follows the actuator ({actuator}): it changes with the actuator '
                  "(its ~/zero stores a new zero_angle) or with this node's params file, "
                  'never directly')
+
+
+def _plain(value):
+    """Return an array-like parameter value as a list of floats (other values as they are)."""
+    if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
+        return [float(v) for v in value]
+    return value
 
 
 def _numbers(value) -> str:
@@ -75,13 +87,8 @@ class ActuatorFollower:
         changes = {}
         for parameter in (*event.new_parameters, *event.changed_parameters):
             if parameter.name in self.followed:
-                value = parameter_value_to_python(parameter.value)
-                if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
-                    value = [float(v) for v in value]
-                current = node.get_parameter(parameter.name).value
-                if isinstance(current, (list, tuple)) or hasattr(current, 'tolist'):
-                    current = [float(v) for v in current]
-                if value != current:
+                value = _plain(parameter_value_to_python(parameter.value))
+                if value != _plain(node.get_parameter(parameter.name).value):
                     changes[parameter.name] = value
         if not changes:
             return

@@ -75,7 +75,7 @@ from cdsm_ros.actuator_status import LifecycleState, parse_statuses, status_name
 from cdsm_ros.kinematics.model import RobotModel
 from cdsm_ros.kinematics.rotations import quaternion_to_matrix
 from cdsm_ros.params import FRAMES, TIP_CONTROLLER
-from cdsm_ros.ros.actuator_follow import ActuatorFollower
+from cdsm_ros.ros.actuator_follow import ActuatorFollower, SPOOL_FOLLOWED
 from cdsm_ros.ros.conversions import joint_positions
 from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
 from cdsm_ros.ros.node_support import spec_parameter_docs
@@ -92,8 +92,9 @@ from cdsm_ros.workspace_box import SPOOL_PARAMS
 LIMIT_PARAMS = ('motor_names', 'spool_radius', 'winding_sign', 'rest_length', 'zero_angle',
                 'angle_min', 'angle_max', 'velocity_limit')
 FRAME_PARAMS = ('base_frame', 'frame_prefix')
-#: The spool mapping follows the actuator (its ~/zero), as the workspace node's does.
-FOLLOWED = tuple(f'actuation.{name}' for name in SPOOL_PARAMS)
+#: The limit parameters but the spool mapping: read-only (the spool mapping follows the
+#: actuator, its ~/zero included, as the workspace node's does).
+FIXED_LIMIT_PARAMS = tuple(n for n in LIMIT_PARAMS if n not in SPOOL_PARAMS)
 WARN_PERIOD = 2.0          # s between repeated warnings of one kind
 #: Own commands remembered to tell them from another node's (a few periods in flight).
 OWN_COMMANDS = 32
@@ -136,8 +137,7 @@ class TipController(Node):
     def __init__(self, node_name: str = 'tip_controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         own = declare_spec(self, TIP_CONTROLLER)
-        params = declare_actuation_parameters(
-            self, [n for n in LIMIT_PARAMS if n not in SPOOL_PARAMS])
+        params = declare_actuation_parameters(self, FIXED_LIMIT_PARAMS)
         # Not read_only in the descriptor (that would refuse the follower's updates too):
         # _validate refuses every set of them but the ones its ActuatorFollower makes.
         params.update(declare_actuation_parameters(self, SPOOL_PARAMS, read_only=False))
@@ -157,7 +157,7 @@ class TipController(Node):
         self._measured_to_base = np.linalg.inv(self._base_in_measured)
         self._set_tunables(own)
         self.limits()                                  # refuse bad values now
-        self._follower = ActuatorFollower(self, own['actuator_name'], FOLLOWED)
+        self._follower = ActuatorFollower(self, own['actuator_name'], SPOOL_FOLLOWED)
         self.actuator = self._follower.actuator_fqn
 
         self.state = State.IDLE
@@ -226,7 +226,7 @@ class TipController(Node):
         refused = self._follower.refusal(changes)
         if refused is not None:
             return refused
-        if any(p.name in FOLLOWED for p in changes):
+        if any(p.name in SPOOL_FOLLOWED for p in changes):
             values = {**self._limit_params, **{p.name: p.value for p in changes
                                                if p.name in self._limit_params}}
             try:
@@ -236,7 +236,7 @@ class TipController(Node):
         return SetParametersResult(successful=True)
 
     def _on_set(self, changes: List[Parameter]) -> None:
-        followed = {p.name: p.value for p in changes if p.name in FOLLOWED}
+        followed = {p.name: p.value for p in changes if p.name in SPOOL_FOLLOWED}
         if followed:
             # The actuator's new mapping (a ~/zero): every motion and solve from now on
             # keeps inside its cable length range, as the actuator judges commands.
@@ -574,7 +574,7 @@ def _mm(p) -> str:
 #: The parameters as the node declares them, for ``tip_controller --help``.
 HELP_PARAMETERS = {'tip_controller': [
     *spec_parameter_docs(TIP_CONTROLLER),
-    *actuation_parameter_docs([n for n in LIMIT_PARAMS if n not in SPOOL_PARAMS]),
+    *actuation_parameter_docs(FIXED_LIMIT_PARAMS),
     *actuation_parameter_docs(SPOOL_PARAMS, read_only=False),
     *robot_parameter_docs(read_only=True),
     *spec_parameter_docs(FRAMES, FRAME_PARAMS, read_only=True),

@@ -58,7 +58,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from cdsm_ros import topics
 from cdsm_ros.kinematics.workspace import WorkspaceResult
 from cdsm_ros.params import FRAMES, WORKSPACE, WORKSPACE_NODE
-from cdsm_ros.ros.actuator_follow import ActuatorFollower
+from cdsm_ros.ros.actuator_follow import ActuatorFollower, SPOOL_FOLLOWED
 from cdsm_ros.ros.conversions import point_cloud
 from cdsm_ros.ros.node_support import actuation_parameter_docs, robot_parameter_docs
 from cdsm_ros.ros.node_support import spec_parameter_docs
@@ -72,9 +72,6 @@ from cdsm_ros.workspace_worker import Event, Outcome, Progress, WorkspaceWorker
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
-
-#: The ``actuation.*`` parameters that follow the actuator (see the module docstring).
-FOLLOWED = tuple(f'actuation.{name}' for name in SPOOL_PARAMS)
 
 #: The frame parameters the node declares (of :data:`cdsm_ros.params.FRAMES`).
 FRAME_PARAMS = ('base_frame', 'frame_prefix')
@@ -143,7 +140,7 @@ class WorkspaceNode(Node):
         except (TypeError, ValueError) as exc:
             raise ValueError(f'{self.get_name()}: {exc}') from None
         actuator = str(self._params.pop('actuator_name'))
-        self._follower = ActuatorFollower(self, actuator, FOLLOWED)
+        self._follower = ActuatorFollower(self, actuator, SPOOL_FOLLOWED)
         #: Fully qualified name of the node whose spool parameters this one follows.
         self.actuator_fqn = self._follower.actuator_fqn
         self.add_on_set_parameters_callback(self._on_set_parameters)
