@@ -137,11 +137,17 @@ def test_sigint_at_each_step_of_bringup_stops_it_in_order(step, capfd):
         assert bad not in err, err
 
 
-def test_cdsm_run_once_reproduces_the_paper(tmp_path):
+def run_params(tmp_path: Path) -> Path:
+    """Write config/cdsm.yaml with a CAN channel of its own and no start-up workspace."""
     params = tmp_path / 'run.yaml'
-    params.write_text((Path(__file__).parent.parent / 'config' / 'cdsm.yaml').read_text()
+    params.write_text((REPO / 'config' / 'cdsm.yaml').read_text()
                       .replace('channel: cdsm_sim', f'channel: run_{uuid.uuid4().hex}')
                       .replace('compute_on_start: true', 'compute_on_start: false'))
+    return params
+
+
+def test_cdsm_run_once_reproduces_the_paper(tmp_path):
+    params = run_params(tmp_path)
     proc = subprocess.run([str(BIN / 'cdsm'), 'run', '--once', '--params', str(params)],
                           capture_output=True, text=True, timeout=120,
                           env=dict(os.environ, ROS_DOMAIN_ID=str(new_domain())))
@@ -162,10 +168,7 @@ def test_cdsm_run_once_reproduces_the_paper(tmp_path):
 def test_cdsm_run_serving_keeps_no_subscription_of_its_table(ros, tmp_path):
     # The table's runner kept cable_lengths and tip_pose while the suite served: the
     # kinematics node then computed a tip pose for every input, for nobody (24 % of a core).
-    params = tmp_path / 'run.yaml'
-    params.write_text((Path(__file__).parent.parent / 'config' / 'cdsm.yaml').read_text()
-                      .replace('channel: cdsm_sim', f'channel: run_{uuid.uuid4().hex}')
-                      .replace('compute_on_start: true', 'compute_on_start: false'))
+    params = run_params(tmp_path)
     # In the test session's domain (conftest.py), where the harness's probe lives.
     with Command([BIN / 'cdsm', 'run', '--params', params],
                  int(os.environ['ROS_DOMAIN_ID'])) as cmd:
