@@ -224,14 +224,18 @@ def test_only_subscribed_outputs_are_built(ros):
     ros.spin_until(lambda: tips, 10, 'a tip_pose')
     out = node.last_outputs
     assert out.tip is not None
-    if node.count_subscribers('backbone') == 0:     # no other test run in this ROS domain
-        assert out.path is None and out.markers is None
+    if node.count_subscribers('backbone') == 0 and node.count_subscribers('markers') == 0:
+        # No other test run in this ROS domain: not even the backbone is sampled.
+        assert out.path is None and out.markers is None and out.result.backbone is None
     paths = []
     probe.create_subscription(Path, 'backbone', paths.append, 10)
     ros.spin_until(lambda: node.count_subscribers('backbone') > 0, 10, 'the path subscriber')
     pub.publish(JointState(name=NAMES, position=[0.09, 0.07, 0.085]))
     ros.spin_until(lambda: paths, 10, 'a backbone')
     assert node.last_outputs is out and out.path is not None and len(out.path.poses) == 21
+    expected = RobotModel.from_params({}).forward([0.09, 0.07, 0.085])
+    for pose, t in zip(out.path.poses, expected.backbone):
+        assert_allclose(pose_matrix(pose.pose), t, atol=1e-12)
 
 
 def test_no_output_listened_to_no_input_taken(ros):

@@ -18,7 +18,8 @@ At rest the actuator sends the same measured lengths at its control rate: an inp
 bit-identical to the previous accepted one (same model and frames) is not computed again,
 its outputs are only restamped (:attr:`KinematicsNode.last_outputs` stays the same object),
 so every subscriber still gets one message per input with the input's stamp. Each output is
-built and published only while its topic has a subscriber (a volatile subscriber never gets
+built and published only while its topic has a subscriber (the backbone is not even sampled
+without a ``backbone`` or ``markers`` subscriber; a volatile subscriber never gets
 messages from before it matched, so this changes nothing it can see), and while no output
 has one the node does not even take ``cable_lengths`` (a lazy subscription, as
 image_pipeline's nodes have): the publishers' matched events subscribe it when the first
@@ -89,7 +90,7 @@ class Outputs:
     key: bytes                      # the input lengths' bytes
     model: RobotModel               # the model and frames it was computed with
     frames: FrameNames
-    result: ForwardResult
+    result: ForwardResult           # its backbone sampled once a path or markers are asked
     mistake: Optional[UnitMistake]  # what unit mistake the lengths look like (None: none)
     header: Header
     tip: Optional[PoseStamped] = None
@@ -215,12 +216,19 @@ class KinematicsNode(Node):
         # Each message is built on the first input that has a subscriber for it; a topic
         # nobody subscribes gets nothing (a volatile subscriber that comes later would not
         # get past messages anyway), and a repeated input only restamps what was built.
-        result, g = out.result, self._model.geometry
+        g = self._model.geometry
+        wants_path = self._pub_path.get_subscription_count() > 0
+        wants_markers = self._pub_markers.get_subscription_count() > 0
         if self._pub_tip.get_subscription_count() > 0:
             if out.tip is None:
-                out.tip = pose_stamped(result.tip, out.header)
+                out.tip = pose_stamped(out.result.tip, out.header)
             self._pub_tip.publish(out.tip)
-        if self._pub_path.get_subscription_count() > 0:
+        if (wants_path or wants_markers) and out.result.backbone is None:
+            # Sampled only for a backbone or markers subscriber: for the tip alone it is a
+            # third of the model's cost per input.
+            out.result = self._model.forward(lengths)
+        result = out.result
+        if wants_path:
             if out.path is None:
                 out.path = path_msg(result.backbone, out.header)
             self._pub_path.publish(out.path)
@@ -234,7 +242,7 @@ class KinematicsNode(Node):
             for transform in out.tf:        # each has its own header (its parent frame)
                 transform.header.stamp = out.header.stamp
             self._tf.send(out.tf)
-        if self._pub_markers.get_subscription_count() > 0:     # markers are the costly part
+        if wants_markers:                                       # markers are the costly part
             if out.markers is None:
                 out.markers = robot_markers(result.backbone, result.section_ends,
                                             g.cable_offset, g.cable_angles,
@@ -257,7 +265,7 @@ class KinematicsNode(Node):
         if last is not None and last.key == key and last.model is self._model \
                 and last.frames is self._frames:
             return last
-        result = self._model.forward(lengths)
+        result = self._model.forward(lengths, backbone=False)      # sampled when asked for
         self._last = Outputs(key, self._model, self._frames, result,
                              self._units_mistake(lengths, result.config.bend_angle),
                              Header(frame_id=self._frames.base))
