@@ -36,7 +36,10 @@ Configurations: 3 motors / 1 section (control and encoder rate 500 Hz; ``m3``), 
 sections (200 Hz; ``m9``), two 3-motor suites in namespaces ``arm1``/``arm2`` (each its own
 processes and CAN channel; ``two`` at 500 Hz, ``two200`` at 200 Hz), and ``trial``: ``cdsm
 trial --record`` (its own process) playing ``config/trials/circle.yaml`` at 500 Hz on an
-``m3`` suite, with the actuator's control periods meanwhile. Goals (``goals``: ``goal_met``
+``m3`` suite, with the actuator's control periods meanwhile, twice: at normal scheduling
+and with ``actuation.thread_priority`` 50 (``events/fifo50``, see
+:mod:`cdsm_ros.actuation.realtime`; without the privilege the actuator logs why and runs at
+normal scheduling). Goals (``goals``: ``goal_met``
 and one line per configuration in ``verdicts``, with the numbers): 500 Hz with 3 motors and
 200 Hz with 9 motors with no lost or superseded command and no lost feedback; p50 of each
 path within 3x the relay's (EventsExecutor); control period p99 within 1.5 nominal while the
@@ -98,6 +101,7 @@ CONFIGS = {
 ROLES = ('relay', 'actuator', 'kinematics', 'suite')
 TRIAL = Path(__file__).resolve().parent.parent / 'config' / 'trials' / 'circle.yaml'
 PROFILE_DIR = ''            # --profile: the host processes write their profiles here
+TRIAL_PRIORITY = 50         # actuation.thread_priority of the trial's second run
 
 
 # --- parameters -------------------------------------------------------------------------------
@@ -795,9 +799,10 @@ class Suite:
     """One suite's host processes (actuator with simulator and sniffer; kinematics)."""
 
     def __init__(self, motors: int, rate: float, executor: str, layout: str, env,
-                 namespace: str = '') -> None:
+                 namespace: str = '', overrides: Optional[Dict[str, Any]] = None) -> None:
         self.motors, self.rate, self.namespace = motors, rate, namespace
-        self.params = suite_params(motors, rate, f'bench_{uuid.uuid4().hex}')
+        self.params = {**suite_params(motors, rate, f'bench_{uuid.uuid4().hex}'),
+                       **(overrides or {})}
         self.hosts: List[HostProcess] = []
         if layout == 'threads':
             self.actuator = HostProcess('suite', executor, self.params, env, namespace)
@@ -920,13 +925,16 @@ def period_figures(periods: Sequence[float], rate: float) -> Optional[Dict[str, 
             'max_over_nominal': round(float(arr.max()), 3), 'periods': int(arr.size)}
 
 
-def run_trial(probe: Probe, executor: str, env, rate: float, trial: Path) -> Dict[str, Any]:
+def run_trial(probe: Probe, executor: str, env, rate: float, trial: Path,
+              priority: int = 0) -> Dict[str, Any]:
     """Play ``trial`` with ``cdsm trial --record`` (its own process) on a 3-motor suite.
 
+    ``priority``: the actuator's ``actuation.thread_priority`` (0: normal scheduling).
     Reported: the control loop's periods during the trial (the actuator's own thread), the
     setpoint frames per second, and the sensing path meanwhile.
     """
-    suite = Suite(3, rate, executor, 'processes', env)
+    suite = Suite(3, rate, executor, 'processes', env,
+                  overrides={'actuation.thread_priority': priority})
     try:
         live(probe, [suite])
         suite.actuator.ask('mark', 'marked')
@@ -948,6 +956,7 @@ def run_trial(probe: Probe, executor: str, env, rate: float, trial: Path) -> Dic
     control = period_figures(periods, rate)
     return {
         'trial': trial.name, 'rate_hz': rate, 'executor': executor,
+        'thread_priority': priority,
         'exit_status': done.returncode, 'seconds': round(t1 - t0, 2),
         'stderr_tail': done.stderr.strip().splitlines()[-2:],
         'setpoint_frames_per_s_motor_1': round(len(frames) / max(t1 - t0 - 1.0, 1e-9), 1),
@@ -1123,9 +1132,10 @@ def main(argv=None) -> dict:
                 result['relay'][kind] = run_relay(probe, kind, env, args.relay_rate,
                                                   args.seconds)
         if 'trial' in only:
-            result['trial'] = {kind: run_trial(probe, kind, env, CONFIGS['m3']['rate'],
-                                               Path(args.trial))
-                               for kind in executors[:1]}
+            result['trial'] = {
+                f'{kind}{f"/fifo{priority}" if priority else ""}': run_trial(
+                    probe, kind, env, CONFIGS['m3']['rate'], Path(args.trial), priority)
+                for kind in executors[:1] for priority in (0, TRIAL_PRIORITY)}
             for rec in probe.records[''].values():
                 rec.clear()
         if 'kin' in only:

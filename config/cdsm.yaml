@@ -29,6 +29,7 @@
       simulate: true                   # run the motor simulator in this process (virtual bus)
       enable_on_start: true            # closed loop at start (false: wait for ~/enable)
       control_rate: 100.0              # Hz, setpoint send rate
+      thread_priority: 0               # 1-99: SCHED_FIFO control threads (needs rtprio); 0: off
       # safety: a drive that faults, reports a state other than the commanded one, or sends
       # no encoder frame (feedback_timeout) or no heartbeat (heartbeat_timeout) for longer
       # puts the whole robot in its safe state; recovery: ~/clear_errors, then ~/enable

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 import logging
 import math
+import numbers
 from pathlib import Path
 from typing import Any, Callable, Dict, Mapping, Optional, Tuple, TYPE_CHECKING, Union
 
@@ -41,6 +42,7 @@ DEFAULTS: Dict[str, Any] = ACTUATION.defaults(local=True)
 # What __post_init__ checks, by kind, from the spec's types, ranges and length rules.
 _STRINGS = ACTUATION.local_names(lambda p: p.type == 'str' and p.name != 'actuation.on_fault')
 _FLAGS = ACTUATION.local_names(lambda p: p.type == 'bool')
+_INTEGERS = ACTUATION.local_names(lambda p: p.type == 'int')
 _RANGED = ACTUATION.local_names(lambda p: p.type in ('int', 'float') and p.has_range)
 _PER_MOTOR = ACTUATION.local_names(lambda p: p.type == 'float[]' and p.length == PER_MOTOR)
 _NODE_IDS = ACTUATION['actuation.node_ids']
@@ -73,6 +75,7 @@ class ActuationConfig:
     simulate: bool = DEFAULTS['simulate']
     enable_on_start: bool = DEFAULTS['enable_on_start']
     control_rate: float = DEFAULTS['control_rate']
+    thread_priority: int = DEFAULTS['thread_priority']
     feedback_timeout: float = DEFAULTS['feedback_timeout']
     heartbeat_timeout: float = DEFAULTS['heartbeat_timeout']
     on_fault: str = DEFAULTS['on_fault']
@@ -122,7 +125,12 @@ class ActuationConfig:
         for name in _FLAGS:
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f'actuation.{name} must be true or false')
-        set_(self, 'bitrate', int(self.bitrate))
+        for name in _INTEGERS:              # not int(): 2.5 must be refused, not truncated
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+                    or not float(value).is_integer():
+                raise ConfigError(f'actuation.{name} must be an integer, got {value!r}')
+            set_(self, name, int(value))
         OnFault.parse(self.on_fault)
         for name in _RANGED:
             param = ACTUATION[PREFIX + name]

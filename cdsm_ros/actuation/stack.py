@@ -4,8 +4,8 @@ Constructing an :class:`ActuationStack` opens nothing. The steps are explicit, i
 of a ROS 2 hardware driver's lifecycle (the actuator node maps its transitions onto them):
 
 =================  ===========================================================================
-:meth:`open`       bus-load check, simulator (``simulate``), motor bus, control loop thread;
-                   the drives stay idle (configure)
+:meth:`open`       bus-load check, simulator (``simulate``), motor bus, control loop thread
+                   (at ``thread_priority``); the drives stay idle (configure)
 :meth:`enable`     every drive in closed loop, after checking their reported states (activate)
 :meth:`disable`    every drive idle; the bus stays open (deactivate)
 :meth:`close`      control loop stopped, every drive idle, bus closed, simulator stopped
@@ -29,6 +29,7 @@ from cdsm_ros.actuation.controller import ControllerStatus, MotorController
 from cdsm_ros.actuation.errors import MotorBusError
 from cdsm_ros.actuation.motor_bus import MotorBus
 from cdsm_ros.actuation.odrive_sim import ODriveSimulator
+from cdsm_ros.actuation.realtime import fifo_inherited
 from cdsm_ros.actuation.safety import OnFault
 from cdsm_ros.actuation.spool import SpoolMapping
 
@@ -63,6 +64,9 @@ class ActuationStack:
         The motor bus, once opened (it stays, closed, after :meth:`close`).
     controller : MotorController or None
         The control loop, once opened.
+    priority_problem : str or None
+        Why ``thread_priority`` could not be applied by :meth:`open` (see
+        :mod:`cdsm_ros.actuation.realtime`); None when it was, or when it is 0.
     """
 
     def __init__(self, config: ActuationConfig, bus: Optional[can.BusABC] = None,
@@ -76,6 +80,8 @@ class ActuationStack:
         self.simulator: Optional[ODriveSimulator] = None
         self.bus: Optional[MotorBus] = None
         self.controller: Optional[MotorController] = None
+        #: Why ``thread_priority`` could not be applied at :meth:`open` (None: applied, or 0).
+        self.priority_problem: Optional[str] = None
 
     @property
     def is_open(self) -> bool:
@@ -105,6 +111,14 @@ class ActuationStack:
             raise MotorBusError('this actuation stack was closed: build a new one')
         config = self.config
         self.load = config.bus_load()          # before anything opens: refuse, open nothing
+        # Every thread started here (simulator, receive, control loop) inherits the priority.
+        with fifo_inherited(config.thread_priority) as problem:
+            self.priority_problem = problem
+            self._start_threads(config)
+        _log.info('actuation: %d motors, bus load %s', config.n_motors, self.load.summary())
+        return self
+
+    def _start_threads(self, config: ActuationConfig) -> None:
         if config.simulate:
             # Started first, so the drives listen before the host sends its first command.
             self.simulator = ODriveSimulator(
@@ -131,8 +145,6 @@ class ActuationStack:
             on_fault=OnFault.parse(config.on_fault), velocity_limit=config.velocity_limit,
             current_limit=config.current_limit, on_change=self._on_change)
         self.controller.start()
-        _log.info('actuation: %d motors, bus load %s', config.n_motors, self.load.summary())
-        return self
 
     def _opened(self) -> MotorController:
         if not self.is_open or self.controller is None:

@@ -33,6 +33,10 @@ ACTUATION = Spec('actuation', 'actuation.', [
     Param('actuation.control_rate', 'float', 100.0,
           'control loop rate (safety checks; setpoints per second on average: commands go '
           'out at once within it)', 'Hz', 0.1, 1000.0, read_only=True),
+    Param('actuation.thread_priority', 'int', 0,
+          'SCHED_FIFO priority of the control loop, CAN receive, simulator and executor '
+          "threads (as ros2_control's thread_priority); 0: normal scheduling. Needs root, "
+          'CAP_SYS_NICE or an rtprio limit, else a warning', '', 0, 99, read_only=True),
     Param('actuation.feedback_timeout', 'float', 0.5,
           'a motor without an encoder frame for longer is stale, and the robot goes safe; '
           'at least two periods of encoder_rate', 's', 0.001, 60.0, read_only=True),

@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import functools
 import threading
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
@@ -85,6 +85,7 @@ from cdsm_ros import topics
 from cdsm_ros.actuation.config import ActuationConfig
 from cdsm_ros.actuation.controller import CommandRefused, ControllerStatus, RobotState
 from cdsm_ros.actuation.errors import LimitError, MotorBusError
+from cdsm_ros.actuation.realtime import restore, set_fifo, thread_policy
 from cdsm_ros.actuation.safety import DriveFault, FaultKind
 from cdsm_ros.actuation.stack import ActuationStack
 from cdsm_ros.actuator_status import BusStatus, Level, LifecycleState, LifecycleStatus
@@ -158,6 +159,8 @@ class ActuatorNode(LifecycleNode):
         self._stack: Optional[ActuationStack] = None
         self._active = False
         self._state_timer = None
+        # Executor threads raised to thread_priority: native id -> (policy, priority) before.
+        self._raised_threads: Dict[int, Optional[Tuple[int, int]]] = {}
         self._configure_error: Optional[BaseException] = None
         self._raise_configure_error = False
         try:
@@ -338,7 +341,9 @@ class ActuatorNode(LifecycleNode):
             f'{config.n_motors} motors on {config.interface}:{config.channel} '
             f'({"simulated in this node" if stack.simulator else "drives on the bus"}, '
             f'drives idle until activate), bus load {stack.load.summary()}; '
-            f'on fault: {config.on_fault}')
+            f'on fault: {config.on_fault}'
+            + (f'; threads at SCHED_FIFO {config.thread_priority}'
+               if config.thread_priority and not stack.priority_problem else ''))
         self._state_changed.set()
         return super().on_configure(state)
 
@@ -386,6 +391,10 @@ class ActuatorNode(LifecycleNode):
             self._state_timer = None
         if self._stack is not None:
             self._stack.close()
+        for tid, saved in self._raised_threads.items():
+            if saved is not None:
+                restore(saved, tid)
+        self._raised_threads.clear()
 
     @_transition
     def on_cleanup(self, state: State) -> TransitionCallbackReturn:
@@ -421,6 +430,7 @@ class ActuatorNode(LifecycleNode):
         if not (self._active and self._open):
             self._refuse(topic, self._not_active())
             return
+        self._prioritise_caller()
         try:
             # Only the control loop sends: setpoints go out at control_rate whatever the
             # topic rate, so the bus load stays what check_bus_load budgeted.
@@ -449,6 +459,7 @@ class ActuatorNode(LifecycleNode):
     def _on_state_timer(self) -> None:
         if not self._open:
             return
+        self._prioritise_caller()
         # Measurements overdue (two encoder periods): a drive is silent, so the fresh ones
         # are published at the control rate (and no cable lengths: see _publish_states).
         if self._active and (self.bus.clock() - self._last_measurement
@@ -457,6 +468,25 @@ class ActuatorNode(LifecycleNode):
         if self._state_changed.is_set():
             self._state_changed.clear()
             self._on_diagnostics()
+
+    def _prioritise_caller(self) -> None:
+        """Run the calling executor thread at ``thread_priority``, as the stack's threads.
+
+        A command's callback sends its setpoint at once, so the threads that spin this node
+        are on the control path too (see :mod:`cdsm_ros.actuation.realtime`). Once per
+        thread; :meth:`_close_stack` puts them back.
+        """
+        priority = self.config.thread_priority
+        if not priority or self._stack is None or self._stack.priority_problem:
+            return
+        tid = threading.get_native_id()
+        if tid in self._raised_threads:
+            return
+        saved = thread_policy()
+        problem = set_fifo(priority)
+        self._raised_threads[tid] = None if problem else saved
+        if problem:
+            self.get_logger().warning(f'executor thread {tid}: {problem}')
 
     def _snapshot(self) -> Tuple[list, float, List[DriveFault]]:
         now = self.bus.clock()
