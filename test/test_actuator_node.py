@@ -23,7 +23,7 @@ from cdsm_ros.actuation import ActuationConfig, DEFAULTS, MotorBus
 from cdsm_ros.actuation.errors import BusLoadError, ConfigError
 from cdsm_ros.actuation.protocols import odrive
 from cdsm_ros.actuation.protocols.odrive import AxisState, ODriveError
-from cdsm_ros.ros.actuator_node import ActuatorNode, DEFAULT_CABLE_NAMES
+from cdsm_ros.ros.actuator_node import ActuatorNode, CHANGE_POLL_PERIOD, DEFAULT_CABLE_NAMES
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
@@ -443,6 +443,7 @@ def test_motor_sim_node_answers_on_its_channel(ros):
 
 # --- review findings: each test failed before its fix ----------------------------------------
 
+
 def test_drives_without_encoder_feedback_never_give_cable_lengths(rig):
     """Heartbeats alone (encoder frames muted): no position, so no cable lengths, no zero."""
     rig.ros.spin_until(lambda: rig.cables)
@@ -498,6 +499,29 @@ def test_motor_states_follow_the_measurements_not_a_timer(ros):
     np.testing.assert_allclose(rig.motors[0].position, values, atol=1e-6)
     rig.ros.spin_until(lambda: rig.cables, what='cable_lengths of the measurement')
     assert rig.cables[-1].header.stamp == rig.motors[0].header.stamp
+
+
+def test_no_timer_wakes_the_node_at_the_control_rate(ros):
+    """Measurements come from the receive thread; the executor polls only for changes."""
+    rig = Rig(ros, **{'actuation.control_rate': 500.0})
+    periods = [t.timer_period_ns * 1e-9 for t in rig.node.timers]
+    assert min(periods) == pytest.approx(CHANGE_POLL_PERIOD)    # the 500 Hz timer is gone
+
+
+def test_with_a_silent_drive_the_others_states_go_on(rig):
+    """Motor 3 silent: motor_states of motors 1 and 2 go on, cable lengths stop."""
+    rig.ros.spin_until(lambda: rig.motors and rig.cables, what='the first states')
+    rig.sim.silence(3)
+    rig.ros.spin_until(lambda: 3 in rig.node.bus.stale(), what='motor 3 stale')
+    rig.ros.spin_for(0.1)
+    rig.motors.clear()
+    rig.cables.clear()
+    rig.ros.spin_until(lambda: len(rig.motors) >= 5, what='states of the two that answer')
+    assert {tuple(m.name) for m in rig.motors} == {tuple(rig.node.motor_names[:2])}
+    assert rig.cables == []
+    rig.sim.silence(3, False)
+    rig.ros.spin_until(lambda: rig.cables, what='cable lengths again')
+    assert tuple(rig.motors[-1].name) == tuple(rig.node.motor_names)
 
 
 @pytest.mark.parametrize('name, value, match', [

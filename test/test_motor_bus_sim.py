@@ -350,6 +350,40 @@ def test_on_encoder_cycle_fires_once_per_complete_measurement(channel, raw):
         wait_until(lambda: len(cycles) == 2, what='the second measurement')
 
 
+@pytest.mark.parametrize('overdue_after', [0.1, None])
+def test_an_overdue_measurement_is_reported_on_the_frames_that_still_come(channel, raw,
+                                                                          overdue_after):
+    """Motor 3 silent: with overdue_after, the others' frames call back, spaced by it."""
+    now = [0.0]                             # the bus's clock, set by the test
+    cycles = []
+    with MotorBus(IDS, interface='virtual', channel=channel, feedback_timeout=TIMEOUT,
+                  clock=lambda: now[0], on_encoder_cycle=cycles.append,
+                  overdue_after=overdue_after) as b:
+        def frame_at(t, node_id):
+            now[0] = t
+            count = b.stats().rx_frames
+            raw.send(odrive.encode(node_id, odrive.EncoderEstimates(0.1 * node_id, 0.0)))
+            wait_until(lambda: b.stats().rx_frames == count + 1, what=f'frame of {node_id}')
+
+        frame_at(0.01, 1)
+        frame_at(0.02, 2)                   # incomplete, not overdue yet
+        frame_at(0.20, 1)                   # overdue: called
+        frame_at(0.21, 2)                   # 0.01 s after that call: not again
+        frame_at(0.29, 1)
+        frame_at(0.31, 2)                   # 0.11 s after it: called
+        frame_at(0.32, 3)                   # complete
+        frame_at(0.35, 1)                   # 0.03 s after a complete one: not overdue
+        expected = [0.20, 0.31, 0.32] if overdue_after else [0.32]
+        assert cycles == pytest.approx(expected) and b.encoder_cycles == 1
+
+
+@pytest.mark.parametrize('overdue_after', [0.0, -0.1])
+def test_overdue_after_must_be_positive(channel, overdue_after):
+    with pytest.raises(ConfigError, match=f'overdue_after must be > 0 s or None, got '
+                                          f'{overdue_after}'):
+        MotorBus(IDS, interface='virtual', channel=channel, overdue_after=overdue_after)
+
+
 def test_the_simulator_ticks_fast_enough_for_its_frame_rates(channel):
     """A frame goes out on a tick only: 500 Hz needs a 1 ms tick (motor_sim_node sets none)."""
     for rates, tick in (({}, 0.005), ({'encoder_rate': 500.0}, 0.001),
@@ -362,6 +396,7 @@ def test_the_simulator_ticks_fast_enough_for_its_frame_rates(channel):
 
 
 # --- review findings: each test failed before its fix ----------------------------------------
+
 
 def test_heartbeats_without_positions_are_stale(channel):
     # A drive that sends heartbeats but no encoder estimates has no position: never fresh.

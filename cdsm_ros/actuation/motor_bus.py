@@ -8,7 +8,9 @@ loop must go on (a motor that stops answering shows up as stale).
 
 A complete measurement (every motor has sent an encoder frame since the last one) can be
 acted on as it arrives: ``on_encoder_cycle`` is called from the receive thread at once, so a
-reader need not poll the states at a rate of its own (and miss or repeat measurements).
+reader need not poll the states at a rate of its own (and miss or repeat measurements). While
+none completes (a silent motor), ``overdue_after`` has it called on the frames of the motors
+that still answer, so a reader needs no timer for that case either.
 """
 
 from __future__ import annotations
@@ -189,6 +191,11 @@ class MotorBus:
         thread, right after the frame that completes a measurement: every motor has sent an
         encoder frame since the previous call. It must be quick and must not block (frames
         wait behind it); an exception is logged and the frames go on.
+    overdue_after : float, optional
+        With ``on_encoder_cycle``: once no measurement has completed for longer than this
+        [s] (a motor is silent), it is also called on the encoder frames of the others, at
+        most once per ``overdue_after``, until one completes again. None: only on complete
+        measurements.
 
     Raises
     ------
@@ -206,7 +213,8 @@ class MotorBus:
                  send_timeout: float = 0.01,
                  receive_timeout: float = 0.05, bus_kwargs: Optional[dict] = None,
                  clock: Callable[[], float] = time.monotonic,
-                 on_encoder_cycle: Optional[Callable[[float], None]] = None):
+                 on_encoder_cycle: Optional[Callable[[float], None]] = None,
+                 overdue_after: Optional[float] = None):
         ids = [int(n) for n in node_ids]
         if not ids or len(set(ids)) != len(ids):
             raise ConfigError(f'node ids must be a non-empty list of distinct ids, got {ids}')
@@ -215,6 +223,8 @@ class MotorBus:
             raise ConfigError('feedback_timeout, heartbeat_timeout and send_timeout must be '
                               f'> 0 s, got {feedback_timeout}, {heartbeat_timeout} and '
                               f'{send_timeout}')
+        if overdue_after is not None and not overdue_after > 0:
+            raise ConfigError(f'overdue_after must be > 0 s or None, got {overdue_after}')
         self.protocol: MotorProtocol = (
             get_protocol(protocol) if isinstance(protocol, str) else protocol)
         self.protocol.can_filters(ids)  # validates the ids for this protocol
@@ -231,6 +241,10 @@ class MotorBus:
         self._on_cycle = on_encoder_cycle
         self._cycle: set = set()
         self._cycles = 0
+        self._overdue_after = overdue_after
+        # Bus clock of the last complete measurement (or of opening), and of the last call
+        # for an overdue one.
+        self._last_cycle = self._last_overdue = clock()
         self._counts = dict.fromkeys(('rx_frames', 'tx_frames', 'send_failures',
                                       'unknown_frames', 'bad_frames', 'receive_errors'), 0)
         self._closed = False
@@ -497,8 +511,14 @@ class MotorBus:
             if len(cycle) == len(self._ids):
                 cycle.clear()
                 self._cycles += 1
+                self._last_cycle = now
                 if self._on_cycle is not None:
                     self._on_cycle(now)
+            elif (self._overdue_after is not None and self._on_cycle is not None
+                  and now - self._last_cycle > self._overdue_after
+                  and now - self._last_overdue >= self._overdue_after):
+                self._last_overdue = now
+                self._on_cycle(now)
 
     def _on_receive_error(self, exc: Exception) -> None:
         with self._lock:

@@ -52,7 +52,8 @@ class ActuationStack:
         Passed to :class:`~cdsm_ros.actuation.controller.MotorController`.
     on_encoder_cycle : callable, optional
         Passed to :class:`~cdsm_ros.actuation.motor_bus.MotorBus`: called from the receive
-        thread on every complete measurement.
+        thread on every complete measurement, and every two encoder periods while none
+        completes (``overdue_after``: the motors that still answer).
 
     Attributes
     ----------
@@ -134,7 +135,9 @@ class ActuationStack:
                 protocol=config.protocol, feedback_timeout=config.feedback_timeout,
                 heartbeat_timeout=config.heartbeat_timeout,
                 send_timeout=config.send_timeout, bus_kwargs=kwargs,
-                on_encoder_cycle=self._on_encoder_cycle)
+                on_encoder_cycle=self._on_encoder_cycle,
+                # Two encoder periods without a complete measurement: a drive is silent.
+                overdue_after=2.0 / config.encoder_rate)
         except Exception:
             if self.simulator is not None:
                 self.simulator.close()

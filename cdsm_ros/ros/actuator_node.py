@@ -106,6 +106,10 @@ POLICY = ('any drive faulted, silent (no heartbeat within heartbeat_timeout or n
 
 #: Doubts that make a measured position unusable (a drive in the wrong state still measures).
 _NO_MEASUREMENT = (FaultKind.FAULTED, FaultKind.NO_HEARTBEAT, FaultKind.NO_ENCODER)
+#: How often the state timer looks for a change of the robot state to report on /diagnostics
+#: [s]. It is the node's only frequent timer: measurements (also those of a drive among
+#: silent ones) are published from the CAN receive thread, not polled.
+CHANGE_POLL_PERIOD = 0.05
 
 
 _SUCCESS, _FAILURE, _ERROR = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
@@ -192,12 +196,8 @@ class ActuatorNode(LifecycleNode):
         self.accepted_commands = 0
         self.last_refusal = ''
         self._was_unhealthy = False
-        # motor_states/cable_lengths are published from two threads: the CAN receive thread
-        # (each complete measurement) and the state timer (while none completes).
-        self._publish_lock = threading.Lock()
-        self._last_measurement = -float('inf')      # bus clock of the last one received
         # Set by the control thread on a change of the robot state; the state timer (in the
-        # executor) then publishes /diagnostics at once.
+        # executor) then publishes /diagnostics within CHANGE_POLL_PERIOD.
         self._state_changed = threading.Event()
         # The library logs with `logging`: its lines (the safe state and its reason, send
         # failures) go to this node's ROS logger, so /rosout and the console show them once,
@@ -335,7 +335,7 @@ class ActuatorNode(LifecycleNode):
                 self.get_logger().error(f'configure failed, still unconfigured: {exc}')
             return _FAILURE
         self.config, self._stack = config, stack
-        self._state_timer = self.create_timer(1.0 / config.control_rate, self._on_state_timer,
+        self._state_timer = self.create_timer(CHANGE_POLL_PERIOD, self._on_state_timer,
                                               clock=self._steady)
         self.get_logger().info(
             f'{config.n_motors} motors on {config.interface}:{config.channel} '
@@ -432,8 +432,8 @@ class ActuatorNode(LifecycleNode):
             return
         self._prioritise_caller()
         try:
-            # Only the control loop sends: setpoints go out at control_rate whatever the
-            # topic rate, so the bus load stays what check_bus_load budgeted.
+            # Judged and sent at once, thinned to control_rate setpoints per second (the
+            # controller's budget), so the bus load stays what check_bus_load counted.
             command(np.asarray(msg.data, dtype=float))
         except (CommandRefused, LimitError) as exc:
             self._refuse(topic, str(exc))
@@ -450,21 +450,17 @@ class ActuatorNode(LifecycleNode):
     # --- timers ----------------------------------------------------------------------------
 
     def _on_measurement(self, now: float) -> None:
-        # The CAN receive thread, right after the frame that completed a measurement (noted
-        # in every state: the state timer stands in only while measurements are overdue).
-        self._last_measurement = now
+        # The CAN receive thread (the only one that publishes the states), right after the
+        # frame that completed a measurement, or, while one is overdue (a drive silent), on
+        # the others' frames every two encoder periods: _publish_snapshot then sends the
+        # fresh motors only, and no cable lengths once a drive is in doubt.
         if self._active:
-            self._publish_states()
+            self._publish_snapshot()
 
     def _on_state_timer(self) -> None:
         if not self._open:
             return
         self._prioritise_caller()
-        # Measurements overdue (two encoder periods): a drive is silent, so the fresh ones
-        # are published at the control rate (and no cable lengths: see _publish_states).
-        if self._active and (self.bus.clock() - self._last_measurement
-                             > 2.0 / self.config.encoder_rate):
-            self._publish_states()
         if self._state_changed.is_set():
             self._state_changed.clear()
             self._on_diagnostics()
@@ -492,10 +488,6 @@ class ActuatorNode(LifecycleNode):
         now = self.bus.clock()
         states = self.bus.states()
         return states, now, self.controller.doubts(states, now)
-
-    def _publish_states(self) -> None:
-        with self._publish_lock:
-            self._publish_snapshot()
 
     def _publish_snapshot(self) -> None:
         states, now, faults = self._snapshot()
