@@ -103,6 +103,18 @@ class MotorState:
         return self.axis_error != 0
 
 
+def _updated(state: MotorState, changes: Dict[str, Any]) -> MotorState:
+    """``dataclasses.replace(state, **changes)`` for the receive thread's every frame.
+
+    ``replace`` goes through the generic ``__init__`` (about 10 us a frame here, 1500 frames a
+    second at 500 Hz with 3 motors); a copy of the instance dict is about 1 us. ``changes``
+    names only fields of :class:`MotorState` (the frozen instance is not mutated).
+    """
+    new = object.__new__(MotorState)
+    new.__dict__.update(state.__dict__, **changes)
+    return new
+
+
 def _since(stamp: float, now: Optional[float]) -> float:
     if math.isnan(stamp):
         return math.inf
@@ -500,7 +512,7 @@ class MotorBus:
                 changes[key] = value
         with self._lock:
             old = self._states[fb.node_id]
-            new = replace(old, **changes)
+            new = _updated(old, changes)
             self._states[fb.node_id] = new
         if new.axis_error and new.axis_error != old.axis_error:
             _log.warning('motor node %d reports axis error 0x%X (%s)', fb.node_id,
