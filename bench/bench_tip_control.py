@@ -15,8 +15,12 @@ Two runs of the same target from the same straight start, in the same process:
 
 Reported per run: the true error at 0.5, 1, 2 and 5 s after the target, the time from the
 target until the error is below 0.5 mm for good, the largest motor speed over
-``actuation.velocity_limit`` and the largest commanded cable speed over the cable speed
-limit (velocity_limit x spool radius), both at most 1 with no overshoot. ``goal_met``
+``actuation.velocity_limit`` and the largest step between two cable-length commands over one
+control period's travel at the cable speed limit (velocity_limit x spool radius), both at
+most 1 with no overshoot. ``cable_command_speed_by_arrival_over_limit`` (reported, not
+judged) divides each step by the time between the probe's receipts instead: on a loaded host
+receipts bunch (2.55 was seen with every step within the limit and the drives at 0.37 of
+theirs), so it measures delivery jitter as much as the commands. ``goal_met``
 (issue 13): open-loop error of several millimetres (> 2 mm), closed-loop error below 0.5 mm
 within 2 s, no speed above its limit. ``error_ratio_at_2s``: closed over open loop.
 
@@ -114,9 +118,13 @@ def _run(closed: bool, seconds: float) -> Dict[str, Any]:
     speeds = np.abs(np.array([v for _, _, v in after]))
     cable_limit = config.velocity_limit * float(np.max(config.spool.radius))
     sent = [(t, np.array(c)) for t, c in commands if t >= start]
-    cable_speed = max((float(np.max(np.abs(c1 - c0)) / (t1 - t0))
-                       for (t0, c0), (t1, c1) in zip(sent, sent[1:]) if t1 > t0),
-                      default=0.0)
+    # The tip controller moves each cable at most one control period's travel per command:
+    # velocity_limit x its spool radius / the controller's control_rate [m].
+    max_step = (config.velocity_limit * np.asarray(config.spool.radius, dtype=float)
+                / controller.control_rate)
+    steps = [(t1 - t0, np.abs(c1 - c0)) for (t0, c0), (t1, c1) in zip(sent, sent[1:])]
+    cable_step = max((float(np.max(step / max_step)) for _, step in steps), default=0.0)
+    by_arrival = max((float(np.max(step)) / dt for dt, step in steps if dt > 0), default=0.0)
 
     def error_at(t: float) -> Optional[float]:
         i = int(np.searchsorted(times, t)) - 1
@@ -134,7 +142,8 @@ def _run(closed: bool, seconds: float) -> Dict[str, Any]:
             'below_0.5mm_for_good_after_s': settled,
             'motor_speed_over_limit': float(speeds.max() / config.velocity_limit)
             if speeds.size else None,
-            'cable_command_speed_over_limit': cable_speed / cable_limit}
+            'cable_command_step_over_limit': cable_step,
+            'cable_command_speed_by_arrival_over_limit': by_arrival / cable_limit}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
@@ -152,7 +161,7 @@ def main(argv: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     closed_2s = closed_loop['error_m_at_s'].get('2')
     settled = closed_loop['below_0.5mm_for_good_after_s']
     within = all(r['motor_speed_over_limit'] is not None and r['motor_speed_over_limit']
-                 <= 1 + 1e-6 and r['cable_command_speed_over_limit'] <= 1 + 1e-6
+                 <= 1 + 1e-6 and r['cable_command_step_over_limit'] <= 1 + 1e-6
                  for r in (open_loop, closed_loop))
     result = {
         'target_m': list(TARGET), 'twin': str(TWIN.relative_to(REPO)),
