@@ -36,7 +36,7 @@ def test_calibration_trial_on_the_twin_recovers_the_true_robot(ros, tmp_path, ca
     ros.suite('cal', {'tip_measured_topic': '', 'actuation.heartbeat_timeout': 2.0,
                       'actuation.feedback_timeout': 2.0}, twin=str(TWIN))
     spec = yaml.safe_load(TRIAL.read_text())
-    spec.update(ramp_time=0.2, hold_time=0.5)            # shorter than the shipped trial
+    spec.update(ramp_time=0.2, hold_time=1.0)            # shorter than the shipped trial
     trial = parse_trial(spec, TrialLimits.from_params(CONFIGURED), 'calibration')
     bag = tmp_path / 'cal'
     recorder = ros.add(Recorder(str(bag), context=ros.context))
