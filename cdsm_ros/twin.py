@@ -11,7 +11,8 @@ values of its own (``config/twin.yaml``), fed with the drives' measured motor an
 
 :class:`TrueRobot` is the first part, :class:`TrackerNoise` the noise (seeded), and
 :class:`LatencyQueue` the latency: what is published at a time ``t`` is the pose that was
-true at ``t - latency``, stamped with that time. :class:`TrackerSettings` holds and checks the
+true at ``t - latency``, stamped with that time (a pose whose motor state came late: with that
+state's own time). :class:`TrackerSettings` holds and checks the
 ``tracker.*`` parameters (:data:`cdsm_ros.params.tracker.TRACKER`). tracker_sim_node
 (:mod:`cdsm_ros.ros.tracker_sim_node`) is the ROS side.
 """
@@ -341,13 +342,31 @@ class LatencyQueue(Generic[T]):
     max_len : int
         Most values kept (older ones go first): bounds the memory if the times pushed run
         ahead of the times asked for.
+    known_within : float, optional
+        [s], > 0. With it, while the newest value pushed is older than this at the time
+        asked for, values true then may still be on their way (late motor states on a
+        loaded machine): rather than hand the newest one out with a time it was not known
+        for, :meth:`due` hands each value out once, with its own time, and never behind a
+        time already handed out. None: always ``now - latency``.
+    still_after : float
+        [s], >= ``known_within``. Once nothing newer has come for this long, the newest
+        value is taken to hold on (a robot at rest whose states stopped): it is handed out
+        at ``now - latency`` again.
     """
 
-    def __init__(self, latency: float, max_len: int = 100_000) -> None:
+    def __init__(self, latency: float, max_len: int = 100_000,
+                 known_within: Optional[float] = None, still_after: float = 1.0) -> None:
         if not (math.isfinite(latency) and latency >= 0.0):
             raise ValueError(f'latency = {latency!r} s is not allowed: it must be >= 0')
+        if known_within is not None and not (
+                math.isfinite(known_within) and 0.0 < known_within <= still_after):
+            raise ValueError(f'known_within = {known_within!r} s is not allowed: it must be '
+                             f'> 0 and <= still_after ({still_after!r} s)')
         self.latency_ns = int(round(latency * 1e9))
+        self._known_ns = None if known_within is None else int(round(known_within * 1e9))
+        self._still_ns = int(round(still_after * 1e9))
         self._items: Deque[Tuple[int, T]] = deque(maxlen=max_len)
+        self._last_ns = -1              # the latest time handed out
 
     def __len__(self) -> int:
         return len(self._items)
@@ -360,12 +379,15 @@ class LatencyQueue(Generic[T]):
         """
         if self._items and t_ns < self._items[-1][0]:
             self._items.clear()
+            self._last_ns = -1
         self._items.append((int(t_ns), value))
 
     def due(self, now_ns: int) -> Optional[Tuple[int, T]]:
         """Return ``(now_ns - latency, the value true then)``, or None if none was yet.
 
-        Values superseded by then are dropped.
+        Values superseded by then are dropped. With ``known_within``, a value older than
+        that and the newest pushed comes with its own time, once (None after that; see the
+        class).
         """
         t = int(now_ns) - self.latency_ns
         items = self._items
@@ -373,7 +395,14 @@ class LatencyQueue(Generic[T]):
             items.popleft()
         if not items or items[0][0] > t or t < 0:
             return None
-        return t, items[0][1]
+        stamp, value = items[0]
+        if self._known_ns is not None and len(items) == 1 \
+                and self._known_ns < t - stamp < self._still_ns:
+            if stamp <= self._last_ns:      # handed out already (or behind what was)
+                return None
+            t = stamp
+        self._last_ns = t
+        return t, value
 
 
 #: The parameters in which a twin usually differs from the configured model, and how

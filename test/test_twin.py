@@ -220,6 +220,54 @@ def test_the_latency_queue_is_the_latest_value_true_at_now_minus_latency(pushes,
         assert queue.due(now) == want
 
 
+def test_a_late_value_is_not_handed_out_with_a_time_it_was_not_known_for():
+    """known_within: a value older than that comes once, with its own time, in order."""
+    ms = 1_000_000
+    queue = LatencyQueue(0.010, known_within=0.050, still_after=1.0)
+    queue.push(100 * ms, 'a')
+    assert queue.due(150 * ms) == (140 * ms, 'a')        # 40 ms old: known
+    assert queue.due(170 * ms) is None                   # 60 ms: a went out at 140 already
+    queue.push(130 * ms, 'b')                             # ... what came since was late
+    assert queue.due(175 * ms) == (165 * ms, 'b')        # 35 ms old: known
+    queue.push(180 * ms, 'c')                             # late too: 70 ms old at 250 ms
+    assert queue.due(260 * ms) == (180 * ms, 'c')        # with its own time
+    assert queue.due(265 * ms) is None                   # once
+    queue.push(300 * ms, 'd')
+    assert queue.due(305 * ms) == (295 * ms, 'c')        # d came after 295: c is final
+    assert queue.due(1200 * ms) == (300 * ms, 'd')       # 890 ms old: its own time, once
+    assert queue.due(1205 * ms) is None
+    assert queue.due(1311 * ms) == (1301 * ms, 'd')      # 1.001 s: d is taken to hold on
+    assert queue.due(1321 * ms) == (1311 * ms, 'd')
+    queue.push(50 * ms, 'e')                              # the clock went back: a new start
+    assert queue.due(60 * ms) == (50 * ms, 'e')
+    for bad in (0.0, -0.01, 2.0, math.nan):
+        with pytest.raises(ValueError, match='known_within = .* is not allowed'):
+            LatencyQueue(0.0, known_within=bad, still_after=1.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.integers(0, 300 * 10 ** 6)), min_size=1,
+                max_size=40), st.floats(0.0, 0.1))
+def test_with_known_within_each_time_handed_out_shows_the_value_true_then(ops, latency):
+    """Pushes and asks interleaved (each in time order): times in order, values true then."""
+    queue = LatencyQueue(latency, known_within=0.05, still_after=1.0)
+    pushed, push_t, ask_t, last = [], 0, 0, -1
+    for is_push, step in ops:
+        if is_push:
+            push_t += step
+            queue.push(push_t, len(pushed))
+            pushed.append(push_t)
+            continue
+        ask_t += step
+        got = queue.due(ask_t)
+        if got is None:
+            continue
+        t, value = got
+        assert last <= t <= ask_t - queue.latency_ns
+        assert value == max(i for i, p in enumerate(pushed) if p <= t)
+        last = t
+
+
 def test_differences_name_the_parameters_that_differ():
     assert differences({}, {}) == {}
     assert differences({'robot.cable_offset': [0.022]}, {}) == {'robot.cable_offset [%]': [10.0]}

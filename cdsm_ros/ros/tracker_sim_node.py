@@ -14,9 +14,13 @@ its stamp, seen through ``tracker.base_to_tracker`` (the pose of the robot base 
 tracker frame), with Gaussian noise (``tracker.position_noise`` [m],
 ``tracker.orientation_noise`` [rad], ``tracker.seed``), published ``tracker.latency`` s
 after its stamp (node clock). Nothing is published before the first motor state (and
-``latency`` after it). A motor state it cannot use (other names, a partial set while a drive
-is stale, angles the true model refuses) is skipped with a throttled warning; the last
-usable one stays.
+``latency`` after it). While the newest motor state is more than ``KNOWN_WITHIN`` older
+than the stamp due (the states of that time may still be on their way: late motor states on
+a loaded machine), each newer state's pose goes out once, stamped with that state's time,
+so no pose carries a time it was not seen at; after ``STILL_AFTER`` without one, the robot
+is taken to stand where it last was. A motor state it cannot use (other names, a partial
+set while a drive is stale, angles the true model refuses) is skipped with a throttled
+warning; the last usable one stays.
 """
 
 from __future__ import annotations
@@ -40,6 +44,12 @@ from cdsm_ros.twin import LatencyQueue, matrix_to_pose, ROBOT_PARAMS, SPOOL_PARA
 from cdsm_ros.twin import TrackerNoise, TrackerSettings, TrueRobot
 
 WARN_PERIOD = 2.0       # s between repeated warnings about unusable motor states
+#: A pose is stamped ``now - latency`` only while the newest motor state is at most this much
+#: older [s], else with that state's own time (``cdsm calibrate --max-gap``'s default: the
+#: states a sample is matched with are at most that far apart).
+KNOWN_WITHIN = 0.05
+#: After this long without a newer motor state [s], the last one is taken to hold on.
+STILL_AFTER = 1.0
 
 #: A usable motor state: the angles [rad] and the true tip in the tracker frame (4, 4).
 State = Tuple[np.ndarray, np.ndarray]
@@ -65,7 +75,8 @@ class TrackerSimNode(Node):
             self.settings = TrackerSettings.from_params(params)
             self.twin = TrueRobot.from_params(params)
             self._noise = TrackerNoise.from_settings(self.settings)
-            self._queue: LatencyQueue[State] = LatencyQueue(self.settings.latency)
+            self._queue: LatencyQueue[State] = LatencyQueue(
+                self.settings.latency, known_within=KNOWN_WITHIN, still_after=STILL_AFTER)
             try:
                 self._pub = self.create_publisher(PoseStamped, self.settings.topic, 10)
             except Exception as exc:  # noqa: B902 - rclpy's name errors are no ValueError
