@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
 from cdsm_ros.cli.report import DEFAULT_MIN_HOLD as CLI_DEFAULT_MIN_HOLD
@@ -121,6 +122,40 @@ def test_circle_holds_from_the_recorded_schedule(tmp_path):
     assert [h['number'] for h in found] == list(range(1, CIRCLE_HOLDS + 1))
     on_disk = json.loads((tmp_path / 'rep' / 'summary.json').read_text())
     assert len(on_disk['holds']) == CIRCLE_HOLDS
+
+
+def test_a_recorder_behind_the_measurements_does_not_shift_the_holds(tmp_path):
+    """cable_lengths recorded 0.8 s after their stamps: a hold shows what was stamped in it."""
+    bag, schedule, start = circle_bag(tmp_path / 'circle', with_schedule=True)
+    JointState = TYPESTORE.types['sensor_msgs/msg/JointState']
+    Header = TYPESTORE.types['std_msgs/msg/Header']
+    Time = TYPESTORE.types['builtin_interfaces/msg/Time']
+    rows = []
+    for t, sp in sampled(schedule):
+        angles = sp.values if sp.kind == MOTOR_ANGLES else LIMITS.spool.lengths_to_angles(
+            sp.values)
+        stamp = start + int(round(t * 1e9))
+        msg = JointState(header=Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9),
+                                       frame_id=''),
+                         name=['cable_1', 'cable_2', 'cable_3'],
+                         position=LIMITS.spool.angles_to_lengths(angles),
+                         velocity=np.zeros(3), effort=np.zeros(0))
+        rows.append((stamp + 800_000_000, msg))
+    circle = tmp_path / 'late'
+    with BagWriter(circle, 'mcap') as out:
+        with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+            for conn in reader.connections:
+                out.add_topic(conn.topic, conn.msgtype, [make_qos()])
+            for conn, t, raw in reader.messages():
+                out.write(conn.topic, t, raw)
+        out.add_topic('/cable_lengths', 'sensor_msgs/msg/JointState', [make_qos()])
+        for t, msg in rows:
+            out.write('/cable_lengths', t,
+                      TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+    found = make_report(circle, tmp_path / 'rep').summary['holds']
+    assert len(found) == CIRCLE_HOLDS
+    for hold, step in zip(found, schedule.trial.steps):
+        assert np.allclose(hold['measured_lengths_m'], step.lengths, atol=1e-9), step.label
 
 
 def test_circle_holds_without_a_schedule_use_the_default(tmp_path):

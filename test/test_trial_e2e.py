@@ -78,6 +78,12 @@ def test_trial_recorded_and_reported(suite, tmp_path):
 
     ros.spin_until(lambda: commands_recorded() == runner.published,
                    what='every command recorded')
+    # The report places measurements in the holds by their stamps: the last hold's must be in
+    # the bag too. A loaded machine makes the recorder fall behind (here up to 1 s, 100 cable
+    # lengths a second): 150 more recorded after the trial are stamped after its end.
+    recorded = recorder.counts.get('/cable_lengths', 0)
+    ros.spin_until(lambda: recorder.counts.get('/cable_lengths', 0) >= recorded + 150,
+                   what='the measurements of the last hold recorded')
     counts = recorder.counts
     path = recorder.close()
 

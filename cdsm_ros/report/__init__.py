@@ -92,7 +92,8 @@ def make_report(bag_path: Union[str, Path], output: Optional[Union[str, Path]] =
         windows = holds(cmds, bag.duration, min_hold)
         labels = [None] * len(windows)
         holds_from = f'commands constant for at least {min_hold:g} s (--min-hold)'
-    shapes = hold_shapes(bag, named, windows, limits)
+    # A schedule's windows are in stamp time; windows found from the commands, in bag time.
+    shapes = hold_shapes(bag, named, windows, limits, by_stamp=planned is not None)
     tip = tip_positions(named, limits)      # once: from cable_lengths it runs the model
     tracked, hold_errors = tracker_error(bag, params or {}, windows)
     summary: Dict[str, Any] = {

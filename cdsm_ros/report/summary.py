@@ -29,7 +29,7 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from cdsm_ros.report.bag import BagData
+from cdsm_ros.report.bag import BagData, header_stamp
 from cdsm_ros.report.tables import Table
 from cdsm_ros.topics import BACKBONE, CABLE_LENGTH_COMMANDS, CABLE_LENGTHS, MOTOR_COMMANDS
 from cdsm_ros.topics import MOTOR_STATES, TIP_POSE, TRIAL_SCHEDULE
@@ -251,19 +251,39 @@ def schedule_holds(bag: BagData) -> Optional[List[Tuple[float, float, np.ndarray
     return out if found else None
 
 
-def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLimits):
+def _message_times(recorded_ns: List[int], stamps_ns: List[Optional[int]], start_ns: int,
+                   by_stamp: bool) -> np.ndarray:
+    """Seconds from the bag's start of each message, shape (n,).
+
+    ``by_stamp``: by its header stamp, where every message has a nonzero one (the clock of a
+    trial's schedule: a recorder that falls behind receives a measurement late, and the
+    measurement received in a window was taken before it), else when it was recorded.
+    """
+    if by_stamp and stamps_ns and all(s for s in stamps_ns):
+        return (np.asarray(stamps_ns, dtype=np.int64) - start_ns) * 1e-9
+    return (np.asarray(recorded_ns, dtype=np.int64) - start_ns) * 1e-9
+
+
+def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLimits,
+                by_stamp: bool = False):
     """Backbone (m, 3) [m] and measured cable lengths at the end of each hold window.
 
     The backbone is the last ``backbone`` message inside the window, or where that topic was
     not recorded, the model's backbone from the last ``cable_lengths`` message in it.
+    ``by_stamp``: the windows are in header-stamp time (a trial's schedule), so messages are
+    placed by their stamps (see :func:`_message_times`); else by when they were recorded.
     Returns a list of dicts (``begin``, ``end``, ``lengths``, ``backbone``, ``source``).
     """
     path_topic = bag.find(BACKBONE)
     cables = tables.get(CABLE_LENGTHS)
+    cable_entry = bag.find(CABLE_LENGTHS)
     names = list(limits.model.cable_names)
     q_all, t_cables = None, None
-    if cables is not None and len(cables):
-        q_all, t_cables = cables.matrix('position.', names), cables.columns['time']
+    if cables is not None and len(cables) and cable_entry is not None:
+        q_all = cables.matrix('position.', names)
+        t_cables = _message_times(cable_entry.times,
+                                  [header_stamp(m) for m in cable_entry.messages],
+                                  bag.start_ns, by_stamp)
     out = []
     for t0, t1, _ in windows:
         entry: Dict[str, Any] = {'begin': t0, 'end': t1, 'lengths': None, 'backbone': None,
@@ -276,7 +296,9 @@ def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLi
                 if np.all(np.isfinite(q)):
                     entry['lengths'] = q
         if path_topic is not None and path_topic.times:
-            t = (np.asarray(path_topic.times) - bag.start_ns) * 1e-9
+            t = _message_times(path_topic.times,
+                               [header_stamp(m) for m in path_topic.messages],
+                               bag.start_ns, by_stamp)
             inside = np.flatnonzero((t >= t0) & (t <= t1))
             if inside.size:
                 msg = path_topic.messages[inside[-1]]
