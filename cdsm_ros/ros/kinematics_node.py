@@ -62,6 +62,7 @@ from cdsm_ros import topics
 from cdsm_ros.kinematics.cables import CABLES_PER_SECTION, PAPER_CABLE_ANGLES
 from cdsm_ros.kinematics.length_scale import check_length_scale, UnitMistake
 from cdsm_ros.kinematics.model import ForwardResult, RobotModel
+from cdsm_ros.kinematics.pcc import backbone_transforms
 from cdsm_ros.params import FRAMES
 from cdsm_ros.ros.conversions import configuration_msg, joint_positions, path_msg
 from cdsm_ros.ros.conversions import pose_stamped, robot_markers, stamp_is_zero
@@ -224,9 +225,10 @@ class KinematicsNode(Node):
                 out.tip = pose_stamped(out.result.tip, out.header)
             self._pub_tip.publish(out.tip)
         if (wants_path or wants_markers) and out.result.backbone is None:
-            # Sampled only for a backbone or markers subscriber: for the tip alone it is a
-            # third of the model's cost per input.
-            out.result = self._model.forward(lengths)
+            # Sampled only for a backbone or markers subscriber (for the tip alone it is a
+            # third of the model's cost per input), from the configuration already solved.
+            out.result = out.result._replace(backbone=backbone_transforms(
+                out.result.config, out.model.backbone_samples))
         result = out.result
         if wants_path:
             if out.path is None:
