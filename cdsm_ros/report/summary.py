@@ -29,7 +29,7 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from cdsm_ros.report.bag import BagData, header_stamp
+from cdsm_ros.report.bag import BagData
 from cdsm_ros.report.tables import Table
 from cdsm_ros.topics import BACKBONE, CABLE_LENGTH_COMMANDS, CABLE_LENGTHS, MOTOR_COMMANDS
 from cdsm_ros.topics import MOTOR_STATES, TIP_POSE, TRIAL_SCHEDULE
@@ -251,17 +251,17 @@ def schedule_holds(bag: BagData) -> Optional[List[Tuple[float, float, np.ndarray
     return out if found else None
 
 
-def _message_times(recorded_ns: List[int], stamps_ns: List[Optional[int]], start_ns: int,
-                   by_stamp: bool) -> np.ndarray:
-    """Seconds from the bag's start of each message, shape (n,).
+def _message_times(table: Table, start_ns: int, by_stamp: bool) -> np.ndarray:
+    """Seconds from the bag's start of each message of ``table``, shape (n,).
 
     ``by_stamp``: by its header stamp, where every message has a nonzero one (the clock of a
     trial's schedule: a recorder that falls behind receives a measurement late, and the
     measurement received in a window was taken before it), else when it was recorded.
     """
-    if by_stamp and stamps_ns and all(s for s in stamps_ns):
-        return (np.asarray(stamps_ns, dtype=np.int64) - start_ns) * 1e-9
-    return (np.asarray(recorded_ns, dtype=np.int64) - start_ns) * 1e-9
+    stamps = table.columns.get('stamp')
+    if by_stamp and stamps is not None and np.all(stamps > 0):
+        return stamps - start_ns * 1e-9
+    return table.columns['time']
 
 
 def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLimits,
@@ -275,15 +275,14 @@ def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLi
     Returns a list of dicts (``begin``, ``end``, ``lengths``, ``backbone``, ``source``).
     """
     path_topic = bag.find(BACKBONE)
-    cables = tables.get(CABLE_LENGTHS)
-    cable_entry = bag.find(CABLE_LENGTHS)
+    cables, paths = tables.get(CABLE_LENGTHS), tables.get(BACKBONE)
     names = list(limits.model.cable_names)
-    q_all, t_cables = None, None
-    if cables is not None and len(cables) and cable_entry is not None:
+    q_all, t_cables, t_paths = None, None, None
+    if cables is not None and len(cables):
         q_all = cables.matrix('position.', names)
-        t_cables = _message_times(cable_entry.times,
-                                  [header_stamp(m) for m in cable_entry.messages],
-                                  bag.start_ns, by_stamp)
+        t_cables = _message_times(cables, bag.start_ns, by_stamp)
+    if path_topic is not None and path_topic.times and paths is not None:
+        t_paths = _message_times(paths, bag.start_ns, by_stamp)
     out = []
     for t0, t1, _ in windows:
         entry: Dict[str, Any] = {'begin': t0, 'end': t1, 'lengths': None, 'backbone': None,
@@ -295,11 +294,8 @@ def hold_shapes(bag: BagData, tables: Dict[str, Table], windows, limits: TrialLi
                 q = q_all[inside[-1]]
                 if np.all(np.isfinite(q)):
                     entry['lengths'] = q
-        if path_topic is not None and path_topic.times:
-            t = _message_times(path_topic.times,
-                               [header_stamp(m) for m in path_topic.messages],
-                               bag.start_ns, by_stamp)
-            inside = np.flatnonzero((t >= t0) & (t <= t1))
+        if path_topic is not None and t_paths is not None:
+            inside = np.flatnonzero((t_paths >= t0) & (t_paths <= t1))
             if inside.size:
                 msg = path_topic.messages[inside[-1]]
                 entry['backbone'] = np.array([[p.pose.position.x, p.pose.position.y,
