@@ -191,6 +191,39 @@ def test_states_go_out_only_while_someone_subscribes(ros, topic, publisher, name
     assert got[-1].name == getattr(node, names) and len(sent) >= 3
 
 
+def test_at_rest_the_measurements_are_not_judged_again_and_the_health_is_still_logged(ros):
+    """Nobody subscribed: no snapshot is judged per measurement, yet a silent drive is logged.
+
+    The snapshot was judged and stamped 100 times a second for nobody; the control loop's
+    own judgement now gives the health to log.
+    """
+    channel = f'test-{uuid.uuid4().hex}'
+    node = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides(
+        {'actuation.channel': channel, **FAST})))
+    from_receive_thread, logged = [], []
+    real_snapshot = node._snapshot
+
+    def snapshot():
+        if threading.current_thread() is not threading.main_thread():   # not diagnostics
+            from_receive_thread.append(1)
+        return real_snapshot()
+    node._snapshot = snapshot
+    logger = node.get_logger()
+    for level in ('info', 'warning'):
+        real = getattr(logger, level)
+        setattr(logger, level, lambda text, _real=real, **kw: logged.append(text) or _real(
+            text, **kw))
+    frames = node.simulator.tx_frames
+    ros.spin_until(lambda: node.simulator.tx_frames >= frames + 120, what='20 measurements')
+    node.simulator.silence(2)
+    ros.spin_until(lambda: any('no cable lengths published' in t and 'motor_2' in t
+                               for t in logged), what='the silent drive logged')
+    node.simulator.silence(2, False)
+    ros.spin_until(lambda: any('cable lengths resumed' in t for t in logged),
+                   what='the drive back, logged')
+    assert from_receive_thread == []
+
+
 def test_motor_commands_become_can_frames_and_cable_lengths(rig):
     observer = can.Bus(interface='virtual', channel=rig.channel, receive_own_messages=False)
     try:

@@ -395,6 +395,43 @@ def test_the_simulator_ticks_fast_enough_for_its_frame_rates(channel):
         ODriveSimulator(IDS, channel=channel, start=False, tick=0.0)
 
 
+def test_at_rest_the_simulator_wakes_only_for_its_frames(channel, raw):
+    """Drives standing still: one wake per round of cyclic frames, not one per tick.
+
+    The default tick (5 ms) is twice the encoder rate (100 Hz): it woke 200 times a second
+    at rest, half of them for nothing (the idle suite's largest thread).
+    """
+    with ODriveSimulator(IDS, channel=channel, encoder_rate=100.0, heartbeat_rate=10.0) as s:
+        wait_until(lambda: s.tx_frames >= 300, what='a second of cyclic frames')
+        wakeups, frames = s.wakeups, s.tx_frames
+        wait_until(lambda: s.tx_frames >= frames + 330, what='another second of frames')
+        woke, sent = s.wakeups - wakeups, s.tx_frames - frames
+    # 3 encoder frames a round (and 3 heartbeats every tenth): a third of a wake per frame;
+    # a wake on every tick was 0.6.
+    assert woke <= 0.4 * sent, (woke, sent)
+
+
+def test_the_simulator_ticks_while_a_drive_moves_and_sleeps_to_the_next_frame_at_rest(channel):
+    sim = ODriveSimulator(IDS, channel=channel, start=False, encoder_rate=100.0,
+                          heartbeat_rate=10.0)
+    try:
+        for n, m in sim._motors.items():
+            m.next_encoder, m.next_heartbeat = 10.0 + 0.001 * n, 10.05
+        assert sim._wake_time(9.005, 9.0) == pytest.approx(9.05)       # REST_WAIT
+        assert sim._wake_time(10.0, 9.99) == pytest.approx(10.001)     # node 1's encoder
+        sim.silence(1)
+        assert sim._wake_time(10.0, 9.99) == pytest.approx(10.002)     # a silent drive sends none
+        sim._motors[3].axis_state = AxisState.CLOSED_LOOP_CONTROL
+        assert sim._wake_time(10.0, 9.99) == pytest.approx(10.002)     # at its target
+        sim._motors[3].input_pos = 0.5
+        assert sim._wake_time(9.995, 9.99) == 9.995                    # moving: the next tick
+        sim._motors[3].input_pos = 0.0
+        sim._motors[2].velocity = 1.0                                   # coasting after a disarm
+        assert sim._wake_time(9.995, 9.99) == 9.995
+    finally:
+        sim.close()
+
+
 # --- review findings: each test failed before its fix ----------------------------------------
 
 

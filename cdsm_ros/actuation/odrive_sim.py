@@ -2,10 +2,12 @@
 
 One :class:`ODriveSimulator` plays any number of drives (node ids) on its own ``can.Bus`` on
 the channel of the host (python-can ``virtual`` in tests; ``vcan0`` where the kernel has it).
-Its thread runs a fixed tick: it handles received commands, tracks the position setpoint
-with velocity and acceleration limits (a trapezoid profile), and sends the cyclic
-Get_Encoder_Estimates and Heartbeat frames. Fault injection covers what the host must
-survive: a drive that stops answering, an axis error, dropped and delayed frames.
+Its thread runs a fixed tick while a drive moves: it handles received commands, tracks the
+position setpoint with velocity and acceleration limits (a trapezoid profile), and sends
+the cyclic Get_Encoder_Estimates and Heartbeat frames; while every drive stands still it
+wakes only for a frame that comes and for the cyclic frames due. Fault injection covers
+what the host must survive: a drive that stops answering, an axis error, dropped and
+delayed frames.
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ from cdsm_ros.actuation.protocols import odrive
 from cdsm_ros.actuation.protocols.odrive import AxisState, Cmd, ODriveError
 
 _log = logging.getLogger(__name__)
+
+#: Longest sleep of the simulation thread while every drive stands still [s].
+REST_WAIT = 0.05
 
 
 @dataclass
@@ -138,6 +143,7 @@ class ODriveSimulator:
         self.tx_frames = 0
         self.tx_failures = 0
         self.rx_frames = 0
+        self.wakeups = 0        # passes of the thread's loop (a frame came, or it was time)
         self._owns_bus = bus is None
         if bus is None:
             if not channel:
@@ -281,7 +287,11 @@ class ODriveSimulator:
                 if next_tick < now:  # fell behind (loaded machine): do not try to catch up
                     next_tick = now + self.tick
             self._flush(now)
-            wake = next_tick if not self._pending else min(next_tick, self._pending[0][0])
+            with self._lock:
+                wake = self._wake_time(next_tick, now)
+            if self._pending:
+                wake = min(wake, self._pending[0][0])
+            self.wakeups += 1
             try:
                 msg = self.bus.recv(timeout=max(0.0, wake - time.monotonic()))
             except (can.CanError, OSError) as exc:
@@ -300,6 +310,26 @@ class ODriveSimulator:
                     self._guarded(self._handle, msg, time.monotonic())
         except (can.CanError, OSError):
             pass
+
+    def _wake_time(self, next_tick: float, now: float) -> float:
+        """Return when the thread must look again if no frame comes (lock held).
+
+        While a drive moves, at the next tick. While every drive stands still (idle, or at
+        its target), a tick only sends the frames due then, so the thread sleeps until the
+        next one (at most :data:`REST_WAIT` s: stop() and the fault injections are seen).
+        """
+        for m in self._motors.values():
+            if m.velocity != 0.0 or (m.closed_loop and m.position != m.input_pos):
+                return next_tick
+        due = now + REST_WAIT
+        for m in self._motors.values():
+            if m.silenced:
+                continue
+            if self.encoder_rate:
+                due = min(due, m.next_encoder)
+            if self.heartbeat_rate:
+                due = min(due, m.next_heartbeat)
+        return max(next_tick, due)
 
     # --- drive behaviour -------------------------------------------------------------------
 

@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import functools
 import threading
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
@@ -490,21 +490,25 @@ class ActuatorNode(LifecycleNode):
         return states, now, self.controller.doubts(states, now)
 
     def _publish_snapshot(self) -> None:
+        cables = self._cable_pub.get_subscription_count()
+        motors = self._motor_pub.get_subscription_count()
+        if not (cables or motors):
+            # At rest nobody listens (a bag, the trial runner, `ros2 topic echo` would): no
+            # snapshot to judge, the health is logged from the control loop's last judgement
+            # (at most one control period old).
+            self._log_health([f for f in self.controller.status().faults
+                              if f.kind in _NO_MEASUREMENT])
+            return
         states, now, faults = self._snapshot()
         stamp = self.get_clock().now().to_msg()
         # The same snapshot for both: cable lengths come from states judged healthy. They go
         # first: the kinematics node (the tip pose) waits for them.
         doubts = [f for f in faults if f.kind in _NO_MEASUREMENT]
+        self._log_health(doubts)
         if not doubts:
-            if self._was_unhealthy:
-                self._was_unhealthy = False
-                self.get_logger().info('all motors fresh and without errors: cable lengths '
-                                       'resumed')
             positions = [s.position for s in states]
             velocities = [s.velocity for s in states]
-            # Only while someone listens, as the motor states: at rest the kinematics node and
-            # the tip controller take none, and each was a message at the encoder rate.
-            if self._cable_pub.get_subscription_count():
+            if cables:
                 spool = self.controller.spool
                 msg = JointState()
                 msg.header.stamp = stamp
@@ -514,23 +518,29 @@ class ActuatorNode(LifecycleNode):
                 self._cable_pub.publish(msg)
             fresh = range(len(states))
         else:
-            if not self._was_unhealthy:
-                self.get_logger().warning('no cable lengths published: '
-                                          + '; '.join(str(f) for f in doubts))
-            self._was_unhealthy = True
             timeout = self.bus.feedback_timeout
             fresh = [i for i, s in enumerate(states) if not s.is_stale(timeout, now)]
             positions = [states[i].position for i in fresh]
             velocities = [states[i].velocity for i in fresh]
-        # Motor states only while someone listens (a bag, the trial runner, `ros2 topic
-        # echo`): at rest nothing needs them.
-        if fresh and self._motor_pub.get_subscription_count():
+        if fresh and motors:
             msg = JointState()
             msg.header.stamp = stamp
             msg.name = [self.motor_names[i] for i in fresh] if doubts else self.motor_names
             msg.position = positions
             msg.velocity = velocities
             self._motor_pub.publish(msg)
+
+    def _log_health(self, doubts: Sequence[DriveFault]) -> None:
+        """Log when the measurements stop being usable (``doubts``) and when they resume."""
+        if not doubts:
+            if self._was_unhealthy:
+                self._was_unhealthy = False
+                self.get_logger().info('all motors fresh and without errors: cable lengths '
+                                       'resumed')
+        elif not self._was_unhealthy:
+            self._was_unhealthy = True
+            self.get_logger().warning('no cable lengths published: '
+                                      + '; '.join(str(f) for f in doubts))
 
     def statuses(self) -> List[Status]:
         """Return the statuses of the next ``/diagnostics`` message, typed, in order.
