@@ -866,6 +866,9 @@ def live(probe: Probe, suites: List[Suite]) -> None:
         wait_for(lambda: suite.stats()['state'] == 'enabled', 30, 'drives enabled')
         base = f'/{ns}/' if ns else '/'
         for topic in ('motor_states', 'tip_pose'):
+            # The graph can lag the messages (0 publishers of a topic just heard from).
+            wait_for(lambda: probe.node.count_publishers(base + topic) > 0, 10,
+                     f'the publisher of {base + topic} in the graph')
             count = probe.node.count_publishers(base + topic)
             if count != 1:
                 raise RuntimeError(f'{count} publishers of {base + topic} in this ROS domain: '
