@@ -30,6 +30,7 @@
       enable_on_start: true            # closed loop at start (false: wait for ~/enable)
       control_rate: 100.0              # Hz, setpoint send rate
       thread_priority: 0               # 1-99: SCHED_FIFO control threads (needs rtprio); 0: off
+      switch_interval: 0.0005          # s, longest wait for the GIL (Python's is 0.005); 0: its own
       # safety: a drive that faults, reports a state other than the commanded one, or sends
       # no encoder frame (feedback_timeout) or no heartbeat (heartbeat_timeout) for longer
       # puts the whole robot in its safe state; recovery: ~/clear_errors, then ~/enable

@@ -1,10 +1,13 @@
-"""actuation.thread_priority: the control threads under SCHED_FIFO, or a warning without it.
+"""actuation.thread_priority and switch_interval: what lets a control tick run on time.
 
-The stack's threads (simulated drives, CAN receive, control loop) inherit the priority from
-:meth:`ActuationStack.open`, which puts the calling thread back afterwards; the actuator
-node's executor thread (its command callbacks send at once) is raised by the node. Without
-the privilege (a user other than root, no rtprio limit) the threads run at normal scheduling
-and the reason is logged.
+thread_priority: the stack's threads (simulated drives, CAN receive, control loop) inherit
+SCHED_FIFO from :meth:`ActuationStack.open`, which puts the calling thread back afterwards;
+the actuator node's executor thread (its command callbacks send at once) is raised by the
+node. Without the privilege (a user other than root, no rtprio limit) the threads run at
+normal scheduling and the reason is logged.
+
+switch_interval: while a stack runs, a thread waits for the GIL at most that long (the
+shortest of the stacks running in the process); the last close puts the interpreter's back.
 """
 
 import os
@@ -71,6 +74,50 @@ def test_priority_zero_leaves_the_scheduling_alone():
             assert thread_policy(t.native_id) == caller, t.name
     finally:
         stack.close()
+
+
+def simulated_stack(**config):
+    return ActuationStack(ActuationConfig(channel=f'rt-{uuid.uuid4().hex}', **config)).open()
+
+
+def test_while_a_stack_runs_a_thread_waits_for_the_gil_at_most_switch_interval():
+    """A control tick due waited for the GIL up to CPython's 5 ms (p99 3.3x nominal)."""
+    before = sys.getswitchinterval()
+    assert before > 0.0005                          # the interpreter's: 0.005
+    stack = simulated_stack()                       # the default, 0.0005 s
+    try:
+        assert sys.getswitchinterval() == pytest.approx(0.0005, abs=1e-6)
+    finally:
+        stack.close()
+    assert sys.getswitchinterval() == pytest.approx(before, abs=1e-6)
+    stack.close()                                   # twice: nothing more is put back
+    assert sys.getswitchinterval() == pytest.approx(before, abs=1e-6)
+
+
+def test_two_stacks_in_one_process_the_shortest_interval_holds_until_the_last_closes():
+    before = sys.getswitchinterval()
+    first = simulated_stack(switch_interval=0.0005)
+    second = simulated_stack(switch_interval=0.0002)
+    try:
+        assert sys.getswitchinterval() == pytest.approx(0.0002, abs=1e-6)
+        second.close()
+        assert sys.getswitchinterval() == pytest.approx(0.0005, abs=1e-6)
+        unchanged = simulated_stack(switch_interval=0.0)
+        assert sys.getswitchinterval() == pytest.approx(0.0005, abs=1e-6)
+        first.close()
+        assert sys.getswitchinterval() == pytest.approx(before, abs=1e-6)
+        unchanged.close()
+        assert sys.getswitchinterval() == pytest.approx(before, abs=1e-6)
+    finally:
+        first.close()
+        second.close()
+
+
+@pytest.mark.parametrize('value', [-0.001, 0.006, float('nan')])
+def test_a_switch_interval_outside_0_to_5_ms_is_refused_naming_it(value):
+    with pytest.raises(ConfigError, match=r'actuation\.switch_interval must be finite and in '
+                                          r'\[0, 0\.005\]'):
+        ActuationConfig(switch_interval=value)
 
 
 @pytest.mark.parametrize('value', [-1, 100, 2.5, True])

@@ -76,6 +76,7 @@ class ActuationConfig:
     enable_on_start: bool = DEFAULTS['enable_on_start']
     control_rate: float = DEFAULTS['control_rate']
     thread_priority: int = DEFAULTS['thread_priority']
+    switch_interval: float = DEFAULTS['switch_interval']
     feedback_timeout: float = DEFAULTS['feedback_timeout']
     heartbeat_timeout: float = DEFAULTS['heartbeat_timeout']
     on_fault: str = DEFAULTS['on_fault']

@@ -12,6 +12,11 @@ Linux threads inherit their creator's policy, so :func:`fifo_inherited` raises t
 thread only while the stack starts its threads, then restores it. Without the privilege
 (``CAP_SYS_NICE``, or an ``rtprio`` limit in ``/etc/security/limits.conf``) nothing changes
 but a warning: the threads run at normal scheduling.
+
+Whatever the scheduling, a thread that wakes (a control tick due) runs only once it has the
+GIL, and CPython makes the thread that holds it hand it over only after its switch interval
+(5 ms by default): a late tick waited for that. ``actuation.switch_interval`` shortens it
+while a stack runs (:func:`shorter_switch_interval`); it needs no privilege.
 """
 
 from __future__ import annotations
@@ -19,7 +24,9 @@ from __future__ import annotations
 from contextlib import contextmanager
 import logging
 import os
-from typing import Iterator, Optional, Tuple
+import sys
+import threading
+from typing import Callable, Iterator, List, Optional, Tuple
 
 _log = logging.getLogger(__name__)
 
@@ -88,3 +95,36 @@ def fifo_inherited(priority: int) -> Iterator[Optional[str]]:
     finally:
         if problem is None and saved is not None:
             restore(saved)
+
+
+_switch_lock = threading.Lock()
+_switch_asked: List[float] = []        # the intervals of the stacks running, in order
+_switch_saved = 0.0                    # the interpreter's interval before the first of them
+
+
+def shorter_switch_interval(interval: float) -> Callable[[], None]:
+    """Make the GIL switch interval at most ``interval`` [s] until the returned call.
+
+    ``sys.setswitchinterval`` is the process's: while several stacks run (one process, two
+    robots) the shortest asked holds, and the last call puts the interpreter's back. 0
+    changes nothing. The returned function may be called more than once.
+    """
+    global _switch_saved
+    if interval <= 0.0:
+        return lambda: None
+    with _switch_lock:
+        if not _switch_asked:
+            _switch_saved = sys.getswitchinterval()
+        _switch_asked.append(interval)
+        sys.setswitchinterval(min([_switch_saved, *_switch_asked]))
+    released = False
+
+    def release() -> None:
+        nonlocal released
+        with _switch_lock:
+            if released:
+                return
+            released = True
+            _switch_asked.remove(interval)
+            sys.setswitchinterval(min([_switch_saved, *_switch_asked]))
+    return release

@@ -5,11 +5,12 @@ of a ROS 2 hardware driver's lifecycle (the actuator node maps its transitions o
 
 =================  ===========================================================================
 :meth:`open`       bus-load check, simulator (``simulate``), motor bus, control loop thread
-                   (at ``thread_priority``); the drives stay idle (configure)
+                   (at ``thread_priority``, the process's GIL switch interval at most
+                   ``switch_interval``); the drives stay idle (configure)
 :meth:`enable`     every drive in closed loop, after checking their reported states (activate)
 :meth:`disable`    every drive idle; the bus stays open (deactivate)
-:meth:`close`      control loop stopped, every drive idle, bus closed, simulator stopped
-                   (cleanup, shutdown)
+:meth:`close`      control loop stopped, every drive idle, bus closed, simulator stopped,
+                   switch interval put back (cleanup, shutdown)
 =================  ===========================================================================
 
 :meth:`ActuationConfig.build <cdsm_ros.actuation.config.ActuationConfig.build>` is the
@@ -29,7 +30,7 @@ from cdsm_ros.actuation.controller import ControllerStatus, MotorController
 from cdsm_ros.actuation.errors import MotorBusError
 from cdsm_ros.actuation.motor_bus import MotorBus
 from cdsm_ros.actuation.odrive_sim import ODriveSimulator
-from cdsm_ros.actuation.realtime import fifo_inherited
+from cdsm_ros.actuation.realtime import fifo_inherited, shorter_switch_interval
 from cdsm_ros.actuation.safety import OnFault
 from cdsm_ros.actuation.spool import SpoolMapping
 
@@ -83,6 +84,7 @@ class ActuationStack:
         self.controller: Optional[MotorController] = None
         #: Why ``thread_priority`` could not be applied at :meth:`open` (None: applied, or 0).
         self.priority_problem: Optional[str] = None
+        self._release_switch: Callable[[], None] = lambda: None
 
     @property
     def is_open(self) -> bool:
@@ -112,10 +114,16 @@ class ActuationStack:
             raise MotorBusError('this actuation stack was closed: build a new one')
         config = self.config
         self.load = config.bus_load()          # before anything opens: refuse, open nothing
+        # A control tick due waits for the GIL at most this long (see realtime).
+        self._release_switch = shorter_switch_interval(config.switch_interval)
         # Every thread started here (simulator, receive, control loop) inherits the priority.
-        with fifo_inherited(config.thread_priority) as problem:
-            self.priority_problem = problem
-            self._start_threads(config)
+        try:
+            with fifo_inherited(config.thread_priority) as problem:
+                self.priority_problem = problem
+                self._start_threads(config)
+        except BaseException:
+            self._release_switch()
+            raise
         _log.info('actuation: %d motors, bus load %s', config.n_motors, self.load.summary())
         return self
 
@@ -196,6 +204,7 @@ class ActuationStack:
         finally:
             if self.simulator is not None:
                 self.simulator.close()
+            self._release_switch()
 
     def __enter__(self) -> 'ActuationStack':
         return self

@@ -37,6 +37,10 @@ ACTUATION = Spec('actuation', 'actuation.', [
           'SCHED_FIFO priority of the control loop, CAN receive, simulator and executor '
           "threads (as ros2_control's thread_priority); 0: normal scheduling. Needs root, "
           'CAP_SYS_NICE or an rtprio limit, else a warning', '', 0, 99, read_only=True),
+    Param('actuation.switch_interval', 'float', 0.0005,
+          "longest a thread of the actuator's process waits for Python's GIL while another "
+          'runs (sys.setswitchinterval, while the actuation runs): a late control tick waits '
+          "that long; 0: the interpreter's (5 ms)", 's', 0.0, 0.005, read_only=True),
     Param('actuation.feedback_timeout', 'float', 0.5,
           'a motor without an encoder frame for longer is stale, and the robot goes safe; '
           'at least two periods of encoder_rate', 's', 0.001, 60.0, read_only=True),
