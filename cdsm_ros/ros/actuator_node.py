@@ -496,15 +496,13 @@ class ActuatorNode(LifecycleNode):
             # At rest nobody listens (a bag, the trial runner, `ros2 topic echo` would): no
             # snapshot to judge, the health is logged from the control loop's last judgement
             # (at most one control period old).
-            self._log_health([f for f in self.controller.status().faults
-                              if f.kind in _NO_MEASUREMENT])
+            self._unusable(self.controller.status().faults)
             return
         states, now, faults = self._snapshot()
         stamp = self.get_clock().now().to_msg()
         # The same snapshot for both: cable lengths come from states judged healthy. They go
         # first: the kinematics node (the tip pose) waits for them.
-        doubts = [f for f in faults if f.kind in _NO_MEASUREMENT]
-        self._log_health(doubts)
+        doubts = self._unusable(faults)
         if not doubts:
             positions = [s.position for s in states]
             velocities = [s.velocity for s in states]
@@ -530,8 +528,12 @@ class ActuatorNode(LifecycleNode):
             msg.velocity = velocities
             self._motor_pub.publish(msg)
 
-    def _log_health(self, doubts: Sequence[DriveFault]) -> None:
-        """Log when the measurements stop being usable (``doubts``) and when they resume."""
+    def _unusable(self, faults: Sequence[DriveFault]) -> List[DriveFault]:
+        """Return the faults that make the measured positions unusable, logging the changes.
+
+        Logged once when the measurements stop being usable, and once when they resume.
+        """
+        doubts = [f for f in faults if f.kind in _NO_MEASUREMENT]
         if not doubts:
             if self._was_unhealthy:
                 self._was_unhealthy = False
@@ -541,6 +543,7 @@ class ActuatorNode(LifecycleNode):
             self._was_unhealthy = True
             self.get_logger().warning('no cable lengths published: '
                                       + '; '.join(str(f) for f in doubts))
+        return doubts
 
     def statuses(self) -> List[Status]:
         """Return the statuses of the next ``/diagnostics`` message, typed, in order.
