@@ -85,13 +85,25 @@ class PaperTableRunner(Node):
         Kept while the suite serves, they made the kinematics node (which builds its outputs
         only while something subscribes) compute a tip pose for every ``cable_lengths``
         message, for nobody: ``cdsm run`` at rest took 24 % of a core on a 2-core machine.
+
+        Called from the table's thread: the subscriptions are destroyed by the runner's
+        executor, in its thread. Destroyed from here while it was adding their event
+        handlers to its wait set, rclpy raised "cannot use Destroyable because destruction
+        was requested" in that thread, and the suite stopped.
         """
-        inputs, self._inputs = self._inputs, []
-        for subscription in inputs:
-            self.destroy_subscription(subscription)
+        executor = self.executor
+        if executor is None:
+            self._drop_inputs()
+        else:
+            executor.create_task(self._drop_inputs)
         with self._cond:
             self._lengths.clear()
             self._tips.clear()
+
+    def _drop_inputs(self) -> None:
+        inputs, self._inputs = self._inputs, []
+        for subscription in inputs:
+            self.destroy_subscription(subscription)
 
     def cancel(self) -> None:
         """Stop the table: a :meth:`measure` waiting (or called later) raises TableCancelled.
