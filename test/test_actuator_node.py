@@ -21,6 +21,7 @@ import yaml
 
 from cdsm_ros.actuation import ActuationConfig, DEFAULTS, MotorBus
 from cdsm_ros.actuation.errors import BusLoadError, ConfigError
+from cdsm_ros.actuation.odrive_sim import ODriveSimulator
 from cdsm_ros.actuation.protocols import odrive
 from cdsm_ros.actuation.protocols.odrive import AxisState, ODriveError
 from cdsm_ros.ros.actuator_node import ActuatorNode, CHANGE_POLL_PERIOD, DEFAULT_CABLE_NAMES
@@ -222,6 +223,25 @@ def test_at_rest_the_measurements_are_not_judged_again_and_the_health_is_still_l
     ros.spin_until(lambda: any('cable lengths resumed' in t for t in logged),
                    what='the drive back, logged')
     assert from_receive_thread == []
+
+
+def test_drives_that_come_up_after_the_node_are_not_logged_as_silent_once_they_answer(
+        ros, capfd):
+    """No "no cable lengths published" warning for drives heard since the last measurement.
+
+    Nobody subscribed, the control loop's last judgement (before the drives' first frames)
+    was logged on the first measurement: "no heartbeat received yet", then "resumed".
+    """
+    channel = f'test-{uuid.uuid4().hex}'
+    node = ros.add(ActuatorNode(context=ros.context, parameter_overrides=overrides(
+        {'actuation.channel': channel, 'actuation.simulate': False,
+         'actuation.enable_on_start': False, **FAST})))
+    ros.spin_until(lambda: node.controller.status().ticks > 10, what='the control loop')
+    with ODriveSimulator((1, 2, 3), channel=channel, encoder_rate=200.0,
+                         heartbeat_rate=50.0) as sim:
+        ros.spin_until(lambda: sim.tx_frames >= 300, what='a second of frames')
+        assert node.controller.status().faults == ()
+        assert 'no cable lengths published' not in capfd.readouterr().err
 
 
 def test_motor_commands_become_can_frames_and_cable_lengths(rig):

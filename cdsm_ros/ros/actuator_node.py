@@ -196,6 +196,8 @@ class ActuatorNode(LifecycleNode):
         self.accepted_commands = 0
         self.last_refusal = ''
         self._was_unhealthy = False
+        # Control ticks done by the previous measurement nobody subscribed to (None: none yet).
+        self._judged_after: Optional[int] = None
         # Set by the control thread on a change of the robot state; the state timer (in the
         # executor) then publishes /diagnostics within CHANGE_POLL_PERIOD.
         self._state_changed = threading.Event()
@@ -335,6 +337,7 @@ class ActuatorNode(LifecycleNode):
                 self.get_logger().error(f'configure failed, still unconfigured: {exc}')
             return _FAILURE
         self.config, self._stack = config, stack
+        self._judged_after = None         # a new control loop counts its ticks from 0
         self._state_timer = self.create_timer(CHANGE_POLL_PERIOD, self._on_state_timer,
                                               clock=self._steady)
         self.get_logger().info(
@@ -494,9 +497,13 @@ class ActuatorNode(LifecycleNode):
         motors = self._motor_pub.get_subscription_count()
         if not (cables or motors):
             # At rest nobody listens (a bag, the trial runner, `ros2 topic echo` would): no
-            # snapshot to judge, the health is logged from the control loop's last judgement
-            # (at most one control period old).
-            self._unusable(self.controller.status().faults)
+            # snapshot to judge, the health is logged from the control loop's judgement, once
+            # it made one after the previous measurement (so it saw that one's frames: its
+            # judgements before the drives' first frames said "not received yet").
+            status = self.controller.status()
+            if self._judged_after is not None and status.ticks > self._judged_after:
+                self._unusable(status.faults)
+            self._judged_after = status.ticks
             return
         states, now, faults = self._snapshot()
         stamp = self.get_clock().now().to_msg()
