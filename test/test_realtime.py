@@ -195,9 +195,10 @@ def test_actuator_node_process_runs_its_control_threads_at_the_priority():
         def raised():
             threads = fifo_threads(pid)
             fifo = [tid for tid, p in threads.items() if p == (os.SCHED_FIFO, PRIORITY)]
-            # The main thread spins the node; control, receive and simulator threads; the
-            # DDS threads keep the normal scheduling.
-            return pid in fifo and len(fifo) >= 4 and len(fifo) < len(threads) and fifo
+            # The node's executor thread; control, receive and simulator threads. The main
+            # thread (it only watches the stop flag) and the DDS threads keep the normal
+            # scheduling.
+            return pid not in fifo and len(fifo) >= 4 and len(fifo) < len(threads) and fifo
         wait_until(raised, 20.0, 'the executor thread and the stack threads at SCHED_FIFO')
         cmd.wait_for_handlers()
         cmd.send(signal.SIGINT)

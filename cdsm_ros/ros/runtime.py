@@ -13,8 +13,10 @@ executables and :class:`Runtime` for the ``cdsm`` commands that run nodes
 3. :func:`init` starts rclpy without its own signal handlers, and the executor is made;
 4. the node factories run, each node joining the executor as soon as it exists, so a
    failure halfway still leaves every node made so far to step 6;
-5. the main thread spins until the job is done, the flag is set, a deadline passes or the
-   context is shut down elsewhere (:meth:`Runtime.spin`);
+5. the nodes spin (each in a thread of its own, :class:`NodeThreadsExecutor`, unless the
+   command chose another executor) while the main thread waits until the job is done, the
+   flag is set, a deadline passes or the context is shut down elsewhere
+   (:meth:`Runtime.spin`);
 6. the command's own clean-up (:meth:`Runtime.before_shutdown`, e.g. a job thread that
    publishes), then :func:`shutdown`: the executor threads, the nodes, last created first
    (the actuator node makes the drives idle through the driver, the recorder closes its
@@ -179,14 +181,30 @@ def node_executor(node: Union[Node, type, None],
     return getattr(cls, 'EXECUTOR', None) or default
 
 
-class NodeThreadsExecutor:
-    """Spin each node on its own SingleThreadedExecutor in its own thread.
+#: Longest wait of a node's executor thread for work [s] (:class:`NodeThreadsExecutor`):
+#: then it looks at the stop flag and the context. At rest a spin that found nothing costs
+#: 0.7 % of a core at 10 spins a second on a SingleThreadedExecutor here, 0.1 % at 1.
+NODE_SPIN_TIMEOUT = 1.0
 
-    The suite's multi-threaded executor. Measured on this project's 2-core machine with the
-    four suite nodes in one process: rclpy's MultiThreadedExecutor ran the actuator's
-    100 Hz control timer at 26-46 Hz (motor_states), while one executor per node keeps it
-    at 100 Hz; and a slow callback of one node still cannot hold up another. The interface
-    is the part of ``rclpy.executors.Executor`` the suite uses.
+
+def _nothing() -> None:
+    """Do nothing: as a task, end an executor's wait for work."""
+
+
+class NodeThreadsExecutor:
+    """Spin each node on an executor of its own, in a thread of its own.
+
+    The suite's multi-threaded executor, and a node executable's (:func:`run`). Measured on
+    this project's 2-core machine with the four suite nodes in one process: rclpy's
+    MultiThreadedExecutor ran the actuator's 100 Hz control timer at 26-46 Hz
+    (motor_states), while one executor per node keeps it at 100 Hz; and a slow callback of
+    one node still cannot hold up another. The interface is the part of
+    ``rclpy.executors.Executor`` the suite uses.
+
+    A node's thread waits up to :data:`NODE_SPIN_TIMEOUT` for work, and :meth:`shutdown`
+    ends that wait at once: the main thread (which must wake often, to see a signal's stop
+    flag) waits on a threading event, which costs far less than a spin of an executor that
+    found nothing to do (a SingleThreadedExecutor rebuilds its wait set in Python).
 
     Each node runs on the executor its class names (:func:`node_executor`), else on
     ``node_executor``.
@@ -220,7 +238,7 @@ class NodeThreadsExecutor:
     def _run(self, executor: Executor) -> None:
         try:
             while not self._stop.is_set() and self._context.ok():
-                executor.spin_once(timeout_sec=0.1)
+                executor.spin_once(timeout_sec=NODE_SPIN_TIMEOUT)
         except (ExternalShutdownException, ShutdownException):
             pass
         except BaseException as exc:  # noqa: B902 - a callback's error ends the suite
@@ -278,6 +296,11 @@ class NodeThreadsExecutor:
         """Stop the threads, waiting for the callbacks in progress, and the executors."""
         self._shut_down = True
         self._stop.set()
+        for executor, thread in zip(self._executors, self._threads):
+            if thread.is_alive():
+                # A task is work: spin_once returns once it ran (wake() only rebuilds the
+                # wait set; the EventsExecutor has no guard condition to trigger).
+                executor.create_task(_nothing)
         for thread in self._threads:
             thread.join(timeout_sec)
         for executor in self._executors:
@@ -511,9 +534,10 @@ def run(factories: Sequence[NodeFactory], args: Optional[Sequence[str]] = None, 
         Command-line arguments; None means ``sys.argv``. ``--help`` before ``--ros-args``
         prints the usage and returns 0 without starting anything.
     executor_factory : callable, optional
-        Executor to spin with (see :class:`Runtime`). Default: for one node class (a node
-        executable's ``main``), the executor the class names (:func:`node_executor`), else
-        rclpy's SingleThreadedExecutor.
+        Executor to spin with (see :class:`Runtime`). Default: :class:`NodeThreadsExecutor`,
+        so each node (the one node of a node executable's ``main``) spins in a thread of its
+        own on the executor its class names (:func:`node_executor`), and the main thread only
+        watches the stop flag and ``done``.
     name : str, optional
         Name in the log and the drives line; default: the first node's name.
     command : str, optional
@@ -543,8 +567,7 @@ def run(factories: Sequence[NodeFactory], args: Optional[Sequence[str]] = None, 
     if early is not None:
         return early
     if executor_factory is None:
-        executor_factory = node_executor(factories[0]) if len(factories) == 1 \
-            else SingleThreadedExecutor
+        executor_factory = NodeThreadsExecutor
     status = 0
     with Runtime(name, args, executor_factory=executor_factory, command=command) as rt:
         try:
