@@ -24,7 +24,7 @@ from cdsm_ros.actuation.errors import BusLoadError, ConfigError
 from cdsm_ros.actuation.odrive_sim import ODriveSimulator
 from cdsm_ros.actuation.protocols import odrive
 from cdsm_ros.actuation.protocols.odrive import AxisState, ODriveError
-from cdsm_ros.ros.actuator_node import ActuatorNode, CHANGE_POLL_PERIOD, DEFAULT_CABLE_NAMES
+from cdsm_ros.ros.actuator_node import ActuatorNode, DEFAULT_CABLE_NAMES
 from cdsm_ros.ros.motor_sim_node import MotorSimNode
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
@@ -554,11 +554,29 @@ def test_motor_states_follow_the_measurements_not_a_timer(ros):
     assert rig.cables[-1].header.stamp == rig.motors[0].header.stamp
 
 
-def test_no_timer_wakes_the_node_at_the_control_rate(ros):
-    """Measurements come from the receive thread; the executor polls only for changes."""
-    rig = Rig(ros, **{'actuation.control_rate': 500.0})
-    periods = [t.timer_period_ns * 1e-9 for t in rig.node.timers]
-    assert min(periods) == pytest.approx(CHANGE_POLL_PERIOD)    # the 500 Hz timer is gone
+def test_no_timer_wakes_the_node_more_often_than_its_diagnostics(ros):
+    """Measurements come from the receive thread, changes are handed to the executor."""
+    rig = Rig(ros, **{'actuation.control_rate': 500.0, 'actuation.diagnostics_period': 1.0})
+    rig.ros.spin_until(lambda: rig.diags, what='the first diagnostics')
+    periods = [t.timer_period_ns * 1e-9 for t in rig.node.timers if not t.is_canceled()]
+    assert min(periods) == pytest.approx(1.0)   # no 500 Hz timer, no 20 Hz poll for changes
+
+
+def test_changes_of_the_robot_state_are_on_diagnostics_at_once(ros):
+    # A minute between periodic messages: what comes within the test's deadlines is the
+    # report of a change, handed from the thread that made it to the executor.
+    rig = Rig(ros, **{'actuation.diagnostics_period': 60.0})
+    rig.ros.spin_until(lambda: rig.diags and _status(rig, 'safety'),
+                       what='the report of the start-up (configure, activate, enable)')
+    assert _status(rig, 'safety').level == DiagnosticStatus.OK
+    rig.sim.raise_axis_error(2, ODriveError.MOTOR_OVER_TEMP)       # the control thread
+    rig.ros.spin_until(lambda: _status(rig, 'safety').level == DiagnosticStatus.ERROR,
+                       what='the safe state on /diagnostics')
+    assert 'MOTOR_OVER_TEMP' in _status(rig, 'safety').message
+    rig.diags.clear()
+    assert rig.call('clear_errors').success                         # a service callback
+    rig.ros.spin_until(lambda: rig.diags, what='the report of ~/clear_errors')
+    assert 'SAFE' not in _status(rig, 'safety').message
 
 
 def test_with_a_silent_drive_the_others_states_go_on(rig):

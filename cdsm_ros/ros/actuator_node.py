@@ -106,10 +106,6 @@ POLICY = ('any drive faulted, silent (no heartbeat within heartbeat_timeout or n
 
 #: Doubts that make a measured position unusable (a drive in the wrong state still measures).
 _NO_MEASUREMENT = (FaultKind.FAULTED, FaultKind.NO_HEARTBEAT, FaultKind.NO_ENCODER)
-#: How often the state timer looks for a change of the robot state to report on /diagnostics
-#: [s]. It is the node's only frequent timer: measurements (also those of a drive among
-#: silent ones) are published from the CAN receive thread, not polled.
-CHANGE_POLL_PERIOD = 0.05
 
 
 _SUCCESS, _FAILURE, _ERROR = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
@@ -162,7 +158,7 @@ class ActuatorNode(LifecycleNode):
         super().__init__(node_name, **kwargs)
         self._stack: Optional[ActuationStack] = None
         self._active = False
-        self._state_timer = None
+        self._closed = False            # close() ran: no more reports
         # Executor threads raised to thread_priority: native id -> (policy, priority) before.
         self._raised_threads: Dict[int, Optional[Tuple[int, int]]] = {}
         self._configure_error: Optional[BaseException] = None
@@ -198,15 +194,16 @@ class ActuatorNode(LifecycleNode):
         self._was_unhealthy = False
         # Control ticks done by the previous measurement nobody subscribed to (None: none yet).
         self._judged_after: Optional[int] = None
-        # Set by the control thread on a change of the robot state; the state timer (in the
-        # executor) then publishes /diagnostics within CHANGE_POLL_PERIOD.
-        self._state_changed = threading.Event()
+        # A change of the robot or lifecycle state, in any thread, is handed to the executor,
+        # which publishes /diagnostics at once (_report_change): no timer polls for it.
+        self._report_lock = threading.Lock()
+        self._report_pending = False
         # The library logs with `logging`: its lines (the safe state and its reason, send
         # failures) go to this node's ROS logger, so /rosout and the console show them once,
         # under this node's name.
         self._log_bridge = forward_logging('cdsm_ros.actuation', self.get_logger())
 
-        # Commands in a group of their own: in the state timer's group a busy executor could
+        # Commands in a group of their own: in the timers' group a busy executor could
         # starve them. They only replace the controller's target (under its lock); outside
         # the active state they are refused (and counted).
         commands = MutuallyExclusiveCallbackGroup()
@@ -229,6 +226,9 @@ class ActuatorNode(LifecycleNode):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(self.config.diagnostics_period,
                                              self._on_diagnostics, clock=self._steady)
+        # The first report, once the node spins: the changes of a start in the constructor
+        # (autostart) came before the node had an executor to hand them to.
+        self._first_report = self.create_timer(0.0, self._on_first_report, clock=self._steady)
         if self.get_parameter('use_sim_time').value:
             self.get_logger().info('use_sim_time: stamps follow /clock; the control loop and '
                                    'the state topics run on the steady clock')
@@ -282,8 +282,39 @@ class ActuatorNode(LifecycleNode):
 
     def _on_robot_state(self, status: ControllerStatus) -> None:
         # Runs in the control thread or a service callback (the controller logs the safe
-        # state itself): wake the diagnostics.
-        self._state_changed.set()
+        # state itself).
+        self._report_change()
+
+    def _report_change(self) -> None:
+        """Have the executor publish ``/diagnostics`` at once; callable from any thread.
+
+        A task, not a timer: the EventsExecutor of the pinned rclpy has no guard conditions
+        and hangs on a timer reset from another thread. Changes coalesce while one report
+        waits. Never raises (the control thread calls it): without an executor, or with one
+        shut down, the next periodic message reports the change.
+        """
+        with self._report_lock:
+            if self._report_pending or self._closed:
+                return
+            executor = self.executor
+            if executor is None:
+                return
+            self._report_pending = True
+        try:
+            executor.create_task(self._on_change)
+        except Exception:  # noqa: B902 - an executor shutting down: the periodic one reports
+            with self._report_lock:
+                self._report_pending = False
+
+    def _on_change(self) -> None:
+        if self._closed:              # destroyed since the report was handed over
+            return
+        self._prioritise_caller()
+        self._on_diagnostics()
+
+    def _on_first_report(self) -> None:
+        self._first_report.cancel()
+        self._on_change()
 
     def _not_active(self) -> str:
         """Why commands and ~/enable are refused outside the active state."""
@@ -338,8 +369,6 @@ class ActuatorNode(LifecycleNode):
             return _FAILURE
         self.config, self._stack = config, stack
         self._judged_after = None         # a new control loop counts its ticks from 0
-        self._state_timer = self.create_timer(CHANGE_POLL_PERIOD, self._on_state_timer,
-                                              clock=self._steady)
         self.get_logger().info(
             f'{config.n_motors} motors on {config.interface}:{config.channel} '
             f'({"simulated in this node" if stack.simulator else "drives on the bus"}, '
@@ -347,7 +376,7 @@ class ActuatorNode(LifecycleNode):
             f'on fault: {config.on_fault}'
             + (f'; threads at SCHED_FIFO {config.thread_priority}'
                if config.thread_priority and not stack.priority_problem else ''))
-        self._state_changed.set()
+        self._report_change()
         return super().on_configure(state)
 
     @_transition
@@ -366,7 +395,7 @@ class ActuatorNode(LifecycleNode):
                 self.get_logger().error(f'activate: the motor bus failed: {exc}')
                 return _ERROR
         self.get_logger().info(f'active: {self._describe(self.controller.status())}')
-        self._state_changed.set()
+        self._report_change()
         return _SUCCESS
 
     @_transition
@@ -380,18 +409,15 @@ class ActuatorNode(LifecycleNode):
             self.get_logger().error(f'deactivate: the motor bus failed: {exc}')
             return _ERROR
         self.get_logger().info(f'inactive: drives {message}')
-        self._state_changed.set()
+        self._report_change()
         return result
 
     def _close_stack(self) -> None:
-        """Stop the state timer and close the stack (drives idle); keep it for drives_idle."""
+        """Close the stack (drives idle); keep it for drives_idle."""
         self._active = False
         for pub in (getattr(self, '_motor_pub', None), getattr(self, '_cable_pub', None)):
             if pub is not None:
                 pub.on_deactivate(None)      # error processing and shutdown skip deactivate
-        if self._state_timer is not None:
-            self.destroy_timer(self._state_timer)
-            self._state_timer = None
         if self._stack is not None:
             self._stack.close()
         for tid, saved in self._raised_threads.items():
@@ -404,7 +430,7 @@ class ActuatorNode(LifecycleNode):
         """Close the stack: control loop stopped, drives idle, bus closed, simulator stopped."""
         self._close_stack()
         self.get_logger().info('unconfigured: drives idle, CAN bus closed')
-        self._state_changed.set()
+        self._report_change()
         return super().on_cleanup(state)
 
     @_transition
@@ -419,7 +445,7 @@ class ActuatorNode(LifecycleNode):
         self._close_stack()
         self.get_logger().error(f'error processing (after {state.label}): drives idle, CAN '
                                 'bus closed; unconfigured')
-        self._state_changed.set()
+        self._report_change()
         return super().on_error(state)
 
     # --- commands --------------------------------------------------------------------------
@@ -459,14 +485,6 @@ class ActuatorNode(LifecycleNode):
         # fresh motors only, and no cable lengths once a drive is in doubt.
         if self._active:
             self._publish_snapshot()
-
-    def _on_state_timer(self) -> None:
-        if not self._open:
-            return
-        self._prioritise_caller()
-        if self._state_changed.is_set():
-            self._state_changed.clear()
-            self._on_diagnostics()
 
     def _prioritise_caller(self) -> None:
         """Run the calling executor thread at ``thread_priority``, as the stack's threads.
@@ -589,6 +607,10 @@ class ActuatorNode(LifecycleNode):
         return out
 
     def _on_diagnostics(self) -> None:
+        with self._report_lock:
+            # Cleared here too: a report whose task never ran (its executor shut down) must
+            # not hold back the reports of later changes.
+            self._report_pending = False
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         # The fully qualified name: two arms in two namespaces must not collide here.
@@ -648,7 +670,7 @@ class ActuatorNode(LifecycleNode):
             response.success = 'frames not sent' not in response.message
         except (CommandRefused, MotorBusError) as exc:
             response.success, response.message = False, str(exc)
-        self._state_changed.set()
+        self._report_change()
         return response
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
@@ -717,6 +739,7 @@ class ActuatorNode(LifecycleNode):
             except Exception as exc:  # noqa: B902 - the drives must be made idle anyway
                 self.get_logger().error(f'shutdown transition failed: {exc!r}')
         self._close_stack()         # whatever the transition did (a no-op once closed)
+        self._closed = True
         timer = getattr(self, '_diag_timer', None)
         if timer is not None:
             timer.cancel()
