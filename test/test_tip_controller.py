@@ -300,16 +300,22 @@ def test_on_the_twin_the_closed_loop_brings_the_true_tip_within_half_a_millimetr
     assert open_error > 2e-3
     nodes = ros.suite('tip', twin=str(twin))
     probe = Probe(ros, nodes)
-    states = []
-    probe.node.create_subscription(JointState, 'motor_states', states.append, 100)
+    states, errors = [], []
+
+    def on_state(msg: JointState) -> None:
+        # The true error once per state: the wait below checks after every callback, and
+        # 50 forward solves there starved the suite's executor (this process, one thread).
+        states.append(msg)
+        errors.append(true_error_of(true, msg))
+    probe.node.create_subscription(JointState, 'motor_states', on_state, 100)
     probe.ready()
     ros.spin_until(lambda: states, 10, 'motor states')
     probe.send(TARGET)
     start = len(states)
 
     def held() -> bool:         # 50 motor states (0.5 s) in a row within 0.5 mm
-        last = states[max(start, len(states) - 50):]
-        return len(last) == 50 and all(true_error_of(true, s) < 5e-4 for s in last)
+        last = errors[max(start, len(errors) - 50):]
+        return len(last) == 50 and max(last) < 5e-4
     ros.spin_until(lambda: probe.statuses and probe.statuses[-1].mode == 'closed loop'
                    and held(), 30, 'the true tip within 0.5 mm for 0.5 s')
     # Reached, though each measured error is about 0.3 mm (the tracker's noise): the

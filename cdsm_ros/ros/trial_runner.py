@@ -268,10 +268,12 @@ class TrialRunner(Node):
         self.actuator_lifecycle = state = LifecycleState.parse(msg.goal_state.label)
         if self.state in (RunnerState.PLAYING, RunnerState.FINISHING) and \
                 state is not LifecycleState.ACTIVE:
-            self._fail(f'the actuator {self.actuator_name!r} left the active lifecycle state '
-                       f'while the trial played ({self._where()}; transition '
-                       f'{msg.transition.label!r} to {state}): the rest of the trial was not '
-                       'played')
+            self._left_active(f'transition {msg.transition.label!r} to {state}')
+
+    def _left_active(self, how: str) -> None:
+        self._fail(f'the actuator {self.actuator_name!r} left the active lifecycle state '
+                   f'while the trial played ({self._where()}; {how}): the rest of the trial '
+                   'was not played')
 
     def _ask_lifecycle(self) -> None:
         if self._get_state_call is not None or not self._get_state.service_is_ready():
@@ -288,7 +290,12 @@ class TrialRunner(Node):
     def _check_playing(self) -> None:
         bus, safety = self._status.bus, self._status.safety
         refused, received = bus.refused_commands, self._status.received
-        if bus.enabled is False:
+        lifecycle = self._status.lifecycle
+        if lifecycle is not None and lifecycle.state not in (None, LifecycleState.ACTIVE):
+            # A deactivation disables the drives: its status may come before its transition
+            # event (another topic), and the lifecycle is the reason.
+            self._left_active(f'{lifecycle.state} on /diagnostics')
+        elif bus.enabled is False:
             why = (f'it went to its safe state: {safety.reason}'
                    if safety is not None and safety.state is RobotState.SAFE
                    else '~/stop or ~/enable false?')
