@@ -288,10 +288,11 @@ class ActuatorNode(LifecycleNode):
     def _report_change(self) -> None:
         """Have the executor publish ``/diagnostics`` at once; callable from any thread.
 
-        A task, not a timer: the EventsExecutor of the pinned rclpy has no guard conditions
-        and hangs on a timer reset from another thread. Changes coalesce while one report
-        waits. Never raises (the control thread calls it): without an executor, or with one
-        shut down, the next periodic message reports the change.
+        A task: ``create_task`` may be called from any thread on both executors the node
+        runs on (the EventsExecutor of the pinned rclpy has no guard conditions), and the
+        task runs once, in the executor's thread. Changes coalesce while one report waits.
+        Never raises (the control thread calls it): without an executor, or with one shut
+        down, the next periodic message reports the change.
         """
         with self._report_lock:
             if self._report_pending or self._closed:
