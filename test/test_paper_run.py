@@ -28,18 +28,20 @@ def test_finish_from_the_table_thread_never_breaks_the_runners_executor():
     rclpy.init(context=context)
     switch = sys.getswitchinterval()
     sys.setswitchinterval(0.0001)   # threads interleave often (an actuation stack shortens it)
+    stop = threading.Event()
+    feeding = threading.Thread(target=lambda: None)
     try:
         feeder = rclpy.create_node('feeder', context=context)
         lengths = feeder.create_publisher(JointState, topics.CABLE_LENGTHS, 10)
         tips = feeder.create_publisher(PoseStamped, topics.TIP_POSE, 10)
-        stop = threading.Event()
 
         def feed():
             while not stop.is_set():
                 lengths.publish(JointState())
                 tips.publish(PoseStamped())
                 time.sleep(0.0005)
-        threading.Thread(target=feed, daemon=True).start()
+        feeding = threading.Thread(target=feed, daemon=True)
+        feeding.start()
         failures = []
         for _ in range(ROUNDS):
             runner = PaperTableRunner(['cable_1', 'cable_2', 'cable_3'], context=context)
@@ -55,19 +57,23 @@ def test_finish_from_the_table_thread_never_breaks_the_runners_executor():
                     failures.append(repr(exc))
             thread = threading.Thread(target=spin)
             thread.start()
-            wait_until(lambda r=runner: r.count_publishers(topics.TIP_POSE) > 0, 10.0,
-                       'the feeder discovered')
-            runner.finish()                             # from this thread, as the table's
-            wait_until(lambda r=runner: not r.get_subscriptions_info_by_topic(
-                topics.CABLE_LENGTHS) or failures, 10.0, 'the subscriptions dropped')
-            done.set()
-            thread.join()
-            executor.shutdown()
-            runner.destroy_node()
+            try:
+                wait_until(lambda r=runner: r.count_publishers(topics.TIP_POSE) > 0, 10.0,
+                           'the feeder discovered')
+                runner.finish()                         # from this thread, as the table's
+                wait_until(lambda r=runner: not r.get_subscriptions_info_by_topic(
+                    topics.CABLE_LENGTHS) or failures, 10.0, 'the subscriptions dropped')
+            finally:                # a wait that timed out must not leave the spin running
+                done.set()
+                thread.join()
+                executor.shutdown()
+                runner.destroy_node()
             if failures:
                 break
-        stop.set()
         assert failures == []
     finally:
+        stop.set()
+        if feeding.is_alive():
+            feeding.join()                  # no publish after the context's shutdown
         sys.setswitchinterval(switch)
         rclpy.shutdown(context=context)

@@ -16,6 +16,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from waits import wait_until
 
 from cdsm_ros.ros import runtime
 from cdsm_ros.ros.bringup import create_nodes
@@ -126,7 +127,9 @@ def test_at_rest_a_node_thread_waits_for_work_and_the_shutdown_ends_the_wait(ros
             suite.spin_once(timeout_sec=0.1)
         assert 1 <= Counted.made[0].spins <= 3
         monkeypatch.setattr(runtime, 'NODE_SPIN_TIMEOUT', 60.0)
-        time.sleep(1.2)                     # the thread is now in a wait of 60 s
+        spins = Counted.made[0].spins
+        wait_until(lambda: Counted.made[0].spins > spins, 5.0,
+                   'the next spin, a wait of 60 s')
         assert suite.shutdown(timeout_sec=10.0)
     finally:
         suite.shutdown()
