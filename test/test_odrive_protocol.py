@@ -3,6 +3,7 @@
 Random frames never crash the decoder: it returns a frame or raises ProtocolError.
 """
 
+import copy
 import math
 
 import can
@@ -238,3 +239,33 @@ def test_round_trip_per_frame(cls, data, node):
     frame = data.draw(FRAME_STRATEGIES[cls])
     msg = assert_round_trip(node, frame)
     assert msg.dlc == odrive._LAYOUT[odrive._CMD_OF[cls]].dlc
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 63), st.one_of(frames, st.builds(Request, st.sampled_from(
+    sorted(odrive.DRIVE_TO_HOST)))))
+def test_every_encoded_frame_is_copied_by_a_virtual_bus_as_a_plain_message(node, frame):
+    # python-can's virtual bus deep-copies each frame for every other bus on the channel:
+    # each receiver gets a can.Message equal to the frame, with a payload of its own.
+    a = can.Bus(interface='virtual', channel=f'copy{node}', receive_own_messages=False)
+    b = can.Bus(interface='virtual', channel=f'copy{node}', receive_own_messages=False)
+    try:
+        sent = encode(node, frame)
+        a.send(sent)
+        got = b.recv(timeout=1.0)
+    finally:
+        a.shutdown()
+        b.shutdown()
+    copied = copy.deepcopy(sent)
+    for other in (got, copied):
+        assert type(other) is can.Message
+        assert same_frame(other, sent) and other.data is not sent.data
+    assert got.is_rx and got.channel == f'copy{node}'
+    got.data[:] = bytes(len(got.data))           # the receiver's changes stay its own
+    assert bytes(sent.data) == bytes(encode(node, frame).data)
+
+
+def same_frame(a, b):
+    """Tell whether two messages are the same frame on the wire (id, flags, DLC, payload)."""
+    keys = ('arbitration_id', 'is_extended_id', 'is_remote_frame', 'is_error_frame', 'dlc')
+    return all(getattr(a, k) == getattr(b, k) for k in keys) and bytes(a.data) == bytes(b.data)

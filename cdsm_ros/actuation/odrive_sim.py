@@ -139,6 +139,9 @@ class ODriveSimulator:
         self.drop_probability = drop_probability
         self.delay = delay
         self._pending: List[Tuple[float, int, can.Message]] = []
+        # The last frame of each (node id, command) and its message: a drive at rest sends
+        # the same cyclic frames, and encoding them again took a quarter of each tick here.
+        self._sent: Dict[Tuple[int, int], Tuple[odrive.Frame, can.Message]] = {}
         self._seq = itertools.count()
         self.tx_frames = 0
         self.tx_failures = 0
@@ -433,7 +436,13 @@ class ODriveSimulator:
             frame = odrive.Heartbeat(m.axis_error, m.axis_state, 0, done or not m.closed_loop)
         else:
             frame = odrive.GetError(m.axis_error, m.disarm_reason)
-        msg = odrive.encode(m.node_id, frame)
+        key = (m.node_id, cmd)
+        last = self._sent.get(key)
+        if last is not None and last[0] == frame:
+            msg = last[1]      # the bus sends a copy: the message itself is never changed
+        else:
+            msg = odrive.encode(m.node_id, frame)
+            self._sent[key] = (frame, msg)
         if self._drop and self._rng.random() < self._drop:
             return
         if self._delay:

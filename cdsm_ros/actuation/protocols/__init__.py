@@ -1,21 +1,41 @@
 """Motor protocols: a small interface and a registry.
 
 A protocol turns motor-level intentions (position setpoint, enable, Estop, ...) into
-``can.Message`` objects and frames coming back into :class:`Feedback`. It does no I/O, so a
-second protocol (MIT mini-cheetah for CubeMars AK and Damiao) is one more module here that
-implements :class:`MotorProtocol` and one more line in :data:`_REGISTRY`.
+``can.Message`` objects (:class:`CanFrame`) and frames coming back into :class:`Feedback`.
+It does no I/O, so a second protocol (MIT mini-cheetah for CubeMars AK and Damiao) is one
+more module here that implements :class:`MotorProtocol` and one more line in
+:data:`_REGISTRY`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import importlib
-from typing import Callable, Dict, List, Optional, Protocol, runtime_checkable, Sequence
+from typing import Any, Callable, Dict, List, Optional, Protocol, runtime_checkable, Sequence
 
 import can
 from can.typechecking import CanFilter
 
 from cdsm_ros.actuation.errors import ConfigError
+
+
+class CanFrame(can.Message):
+    """A ``can.Message`` built by a protocol: the same frame, copied cheaply.
+
+    python-can's ``virtual`` bus sends every other bus on its channel a deep copy of each
+    frame, and ``can.Message.__deepcopy__`` copies the payload through :mod:`copy`'s generic
+    reduce path: 30 us a copy here, in the sending thread (a 3-motor suite at rest sends 330
+    frames a second, the simulator most of them; 9 motors at 200 Hz 3700). This copy is the
+    plain ``can.Message`` that python-can's shallow copy makes, given a payload of its own
+    (7 us). Other interfaces do not copy; the frame on the wire is the same.
+    """
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: Optional[Dict[int, Any]]) -> can.Message:
+        new = self.__copy__()               # python-can's own field list; shares the payload
+        new.data = bytearray(self.data)
+        return new
 
 
 @dataclass(frozen=True)
@@ -135,4 +155,4 @@ def get_protocol(name: str, **options) -> MotorProtocol:
     return factory(**options)
 
 
-__all__ = ['Feedback', 'MotorProtocol', 'available_protocols', 'get_protocol']
+__all__ = ['CanFrame', 'Feedback', 'MotorProtocol', 'available_protocols', 'get_protocol']

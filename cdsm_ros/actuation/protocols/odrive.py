@@ -20,7 +20,7 @@ import can
 from can.typechecking import CanFilter
 
 from cdsm_ros.actuation.errors import ProtocolError
-from cdsm_ros.actuation.protocols import Feedback
+from cdsm_ros.actuation.protocols import CanFrame, Feedback
 
 TWO_PI = 2.0 * math.pi
 MAX_NODE_ID = 0x3F
@@ -188,6 +188,10 @@ class _Layout(NamedTuple):
     dlc: int                                # what we send and the minimum accepted
     name: str                               # CANSimple name, for error messages
     fields: Tuple[Tuple[str, _Wire], ...]   # (field name, wire format) in payload order
+    # Derived once, for the receive thread's every frame and the control loop's setpoints:
+    packer: struct.Struct                   # of fmt
+    labels: Tuple[str, ...]                 # 'Set_Input_Pos position', per field
+    unpackers: Tuple[Callable[[Any], Any], ...]   # wire value -> SI, per field
 
 
 _LAYOUT: Dict[int, _Layout] = {}
@@ -202,7 +206,9 @@ def _frame(cmd: Cmd, name: str, dlc: int) -> Callable[[_T], _T]:
         fmt = '<' + ''.join(wire.code for _, wire in wires)
         if struct.calcsize(fmt) > dlc or cmd in _LAYOUT:
             raise AssertionError(f'bad frame declaration {cls.__name__}')
-        _LAYOUT[cmd] = _Layout(cls, fmt, dlc, name, wires)
+        _LAYOUT[cmd] = _Layout(cls, fmt, dlc, name, wires, struct.Struct(fmt),
+                               tuple(f'{name} {field}' for field, _ in wires),
+                               tuple(wire.unpack for _, wire in wires))
         _CMD_OF[cls] = cmd
         return cls
     return register
@@ -330,6 +336,8 @@ def split_id(arbitration_id: int) -> Tuple[int, int]:
 def encode(node_id: int, frame: Frame) -> can.Message:
     """Build the ``can.Message`` of ``frame`` for ``node_id``.
 
+    It is a :class:`~cdsm_ros.actuation.protocols.CanFrame`: a virtual bus copies it cheaply.
+
     Parameters
     ----------
     node_id : int
@@ -345,18 +353,17 @@ def encode(node_id: int, frame: Frame) -> can.Message:
     if isinstance(frame, Request):
         if frame.cmd not in _LAYOUT:
             raise ProtocolError(f'unknown command id 0x{frame.cmd:02X} for an RTR request')
-        return can.Message(arbitration_id=arbitration_id(node_id, frame.cmd),
-                           is_extended_id=False, is_remote_frame=True,
-                           dlc=_LAYOUT[frame.cmd].dlc)
+        return CanFrame(arbitration_id=arbitration_id(node_id, frame.cmd),
+                        is_extended_id=False, is_remote_frame=True, dlc=_LAYOUT[frame.cmd].dlc)
     cmd = _CMD_OF.get(type(frame))
     if cmd is None:
         raise ProtocolError(f'not an ODrive CANSimple frame: {frame!r}')
     layout = _LAYOUT[cmd]
-    values = [wire.pack(getattr(frame, name), f'{layout.name} {name}')
-              for name, wire in layout.fields]
-    data = struct.pack(layout.fmt, *values).ljust(layout.dlc, b'\x00')
-    return can.Message(arbitration_id=arbitration_id(node_id, cmd), is_extended_id=False,
-                       data=data, dlc=layout.dlc)
+    values = [wire.pack(getattr(frame, name), label)
+              for (name, wire), label in zip(layout.fields, layout.labels)]
+    data = layout.packer.pack(*values).ljust(layout.dlc, b'\x00')
+    return CanFrame(arbitration_id=arbitration_id(node_id, cmd), is_extended_id=False,
+                    data=data, dlc=layout.dlc)
 
 
 def decode(msg: can.Message) -> Tuple[int, Frame]:
@@ -382,14 +389,13 @@ def decode(msg: can.Message) -> Tuple[int, Frame]:
             f'unknown command id 0x{cmd:02X} (id 0x{msg.arbitration_id:03X}, node {node_id})')
     if msg.is_remote_frame:
         return node_id, Request(cmd=Cmd(cmd))
-    data = bytes(msg.data)
-    if len(data) < struct.calcsize(layout.fmt):  # longer is accepted: some tools pad to 8
+    data = msg.data
+    if len(data) < layout.packer.size:  # longer is accepted: some tools pad to 8
         raise ProtocolError(
             f'{layout.cls.__name__} (id 0x{msg.arbitration_id:03X}, node {node_id}) needs DLC '
             f'{layout.dlc}, got {len(data)}')
-    values = struct.unpack_from(layout.fmt, data)
-    frame: Frame = layout.cls(*(wire.unpack(raw)
-                                for (_, wire), raw in zip(layout.fields, values)))
+    values = layout.packer.unpack_from(data)
+    frame: Frame = layout.cls(*[unpack(raw) for unpack, raw in zip(layout.unpackers, values)])
     return node_id, frame
 
 
