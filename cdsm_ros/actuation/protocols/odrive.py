@@ -184,14 +184,11 @@ class _Layout(NamedTuple):
     """A frame's payload, derived from its dataclass by :func:`_frame`."""
 
     cls: type
-    fmt: str                                # struct format, little-endian
+    packer: struct.Struct                   # the payload's struct, little-endian
     dlc: int                                # what we send and the minimum accepted
     name: str                               # CANSimple name, for error messages
     fields: Tuple[Tuple[str, _Wire], ...]   # (field name, wire format) in payload order
-    # Derived once, for the receive thread's every frame and the control loop's setpoints:
-    packer: struct.Struct                   # of fmt
-    labels: Tuple[str, ...]                 # 'Set_Input_Pos position', per field
-    unpackers: Tuple[Callable[[Any], Any], ...]   # wire value -> SI, per field
+    unpackers: Tuple[Callable[[Any], Any], ...]   # the fields' wire -> SI, for decode
 
 
 _LAYOUT: Dict[int, _Layout] = {}
@@ -206,8 +203,7 @@ def _frame(cmd: Cmd, name: str, dlc: int) -> Callable[[_T], _T]:
         fmt = '<' + ''.join(wire.code for _, wire in wires)
         if struct.calcsize(fmt) > dlc or cmd in _LAYOUT:
             raise AssertionError(f'bad frame declaration {cls.__name__}')
-        _LAYOUT[cmd] = _Layout(cls, fmt, dlc, name, wires, struct.Struct(fmt),
-                               tuple(f'{name} {field}' for field, _ in wires),
+        _LAYOUT[cmd] = _Layout(cls, struct.Struct(fmt), dlc, name, wires,
                                tuple(wire.unpack for _, wire in wires))
         _CMD_OF[cls] = cmd
         return cls
@@ -359,8 +355,8 @@ def encode(node_id: int, frame: Frame) -> can.Message:
     if cmd is None:
         raise ProtocolError(f'not an ODrive CANSimple frame: {frame!r}')
     layout = _LAYOUT[cmd]
-    values = [wire.pack(getattr(frame, name), label)
-              for (name, wire), label in zip(layout.fields, layout.labels)]
+    values = [wire.pack(getattr(frame, name), f'{layout.name} {name}')
+              for name, wire in layout.fields]
     data = layout.packer.pack(*values).ljust(layout.dlc, b'\x00')
     return CanFrame(arbitration_id=arbitration_id(node_id, cmd), is_extended_id=False,
                     data=data, dlc=layout.dlc)
